@@ -1,0 +1,2 @@
+//! The `plantscan` command-line tool.
+fn main() {}

@@ -1,0 +1,1 @@
+//! Automatic cleaning: outliers, down-sampling, ground, vegetation, plant component.

@@ -1,0 +1,1 @@
+//! Point-cloud and mesh file formats (PLY, PCD, XYZ/TXT) and atomic writes.

@@ -1,0 +1,18 @@
+//! # plantscan-core
+//!
+//! Plant phenotyping from 3D point clouds: the data model ([`cloud`]), file
+//! I/O ([`io`]), a spatial index ([`spatial`]), automatic cleaning
+//! ([`clean`]), and synthetic plants with exact ground truth ([`synth`]).
+//! See `ARCHITECTURE.md` at the repository root for how the parts fit.
+#![warn(missing_docs)]
+
+pub mod clean;
+pub mod cloud;
+pub mod error;
+pub mod geometry;
+pub mod io;
+pub mod spatial;
+pub mod synth;
+
+pub use cloud::{ColorDepth, Mesh, PointCloud, Property, PropertyValues};
+pub use error::{Error, FormatProblem, Result};

@@ -1,0 +1,1 @@
+//! Spatial index (k-nearest and radius queries) over kiddo.

@@ -1,0 +1,1 @@
+//! plantscan integration tests: one binary, one module per area.

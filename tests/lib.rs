@@ -1,0 +1,1 @@
+//! Shared helpers for the integration tests (fixture generation, CLI runner).
