@@ -87,11 +87,13 @@ impl PropertyValues {
     }
 
     /// Value `i` as `f64` (exact for every stored type). Panics if out of range.
+    #[allow(clippy::unnecessary_cast)]
     pub fn get_f64(&self, i: usize) -> f64 {
         for_each_variant!(self, v => v[i] as f64)
     }
 
     /// All values as `f64`.
+    #[allow(clippy::unnecessary_cast)]
     pub fn to_f64(&self) -> Vec<f64> {
         for_each_variant!(self, v => v.iter().map(|&x| x as f64).collect())
     }
