@@ -11,6 +11,7 @@ pub mod cloud;
 pub mod error;
 pub mod geometry;
 pub mod io;
+pub mod metrics;
 pub mod spatial;
 pub mod synth;
 
