@@ -1,1 +1,2 @@
 //! plantscan integration tests: one binary, one module per area.
+mod synth;
