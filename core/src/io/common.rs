@@ -321,6 +321,61 @@ where
     }
 }
 
+/// Decodes three columns of each row together (x y z, normals, rgb) into
+/// one value per row, in a single pass over the rows.
+///
+/// Same preconditions as the single-column decoder, for every offset.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn column3<U, F>(
+    data: &[u8],
+    n: usize,
+    stride: usize,
+    offs: [usize; 3],
+    kinds: [Kind; 3],
+    big: bool,
+    f: F,
+) -> Vec<U>
+where
+    F: Fn([Num; 3]) -> U,
+{
+    let rows = data.chunks_exact(stride).take(n);
+    macro_rules! same {
+        ($t:ty, $n:literal, $wrap:path) => {{
+            let rd = |r: &[u8], o: usize| {
+                let a: [u8; $n] = r[o..o + $n].try_into().expect("sized");
+                $wrap(if big {
+                    <$t>::from_be_bytes(a)
+                } else {
+                    <$t>::from_le_bytes(a)
+                })
+            };
+            rows.map(|r| f([rd(r, offs[0]), rd(r, offs[1]), rd(r, offs[2])]))
+                .collect()
+        }};
+    }
+    if kinds[0] == kinds[1] && kinds[1] == kinds[2] {
+        match kinds[0] {
+            Kind::I8 => same!(i8, 1, Num::I8),
+            Kind::U8 => same!(u8, 1, Num::U8),
+            Kind::I16 => same!(i16, 2, Num::I16),
+            Kind::U16 => same!(u16, 2, Num::U16),
+            Kind::I32 => same!(i32, 4, Num::I32),
+            Kind::U32 => same!(u32, 4, Num::U32),
+            Kind::F32 => same!(f32, 4, Num::F32),
+            Kind::F64 => same!(f64, 8, Num::F64),
+        }
+    } else {
+        rows.map(|r| {
+            f([
+                Num::read(&r[offs[0]..], kinds[0], big),
+                Num::read(&r[offs[1]..], kinds[1], big),
+                Num::read(&r[offs[2]..], kinds[2], big),
+            ])
+        })
+        .collect()
+    }
+}
+
 /// Decodes a column as `f64` (coordinates, normals).
 pub(crate) fn column_f64(
     data: &[u8],

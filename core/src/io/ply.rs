@@ -38,8 +38,8 @@ use ply_rs::ply::{
 };
 
 use super::common::{
-    apply_non_finite_mesh, check_available, check_limit, color_num, column_color, column_f64,
-    column_values, excerpt, f_num, positions_from, vector_kind, Kind, Num,
+    apply_non_finite_mesh, check_available, check_limit, color_num, column3, column_color,
+    column_f64, column_values, excerpt, f_num, positions_from, vector_kind, Kind, Num,
 };
 use super::{one_line, write_atomic, Format, ReadOptions, ReadReport, WriteOptions};
 use crate::cloud::{ColorDepth, Mesh, PointCloud, Property, PropertyValues};
@@ -326,6 +326,16 @@ enum Sink {
     F64(Vec<f64>),
     Color(Vec<f32>),
     Values(PropertyValues),
+    /// Decoded directly into a grouped attribute (see [`Direct`]).
+    Done,
+}
+
+/// Vertex attributes decoded in one pass by the binary fast path.
+#[derive(Default)]
+struct Direct {
+    positions: Option<Vec<nalgebra::Point3<f64>>>,
+    normals: Option<Vec<nalgebra::Vector3<f64>>>,
+    colors: Option<Vec<[f32; 3]>>,
 }
 
 impl Sink {
@@ -334,6 +344,15 @@ impl Sink {
             Sink::F64(c) => c.push(v.to_f64()),
             Sink::Color(c) => c.push(v.to_color()),
             Sink::Values(c) => v.push_to(c),
+            Sink::Done => {}
+        }
+    }
+    fn reserve(&mut self, n: usize) {
+        match self {
+            Sink::F64(c) => c.reserve(n),
+            Sink::Color(c) => c.reserve(n),
+            Sink::Values(c) => reserve_values(c, n),
+            Sink::Done => {}
         }
     }
     fn into_f64(self) -> Vec<f64> {
@@ -371,6 +390,19 @@ struct FacePlan {
     props: Vec<(String, usize)>,
 }
 
+fn reserve_values(v: &mut PropertyValues, n: usize) {
+    match v {
+        PropertyValues::I8(v) => v.reserve(n),
+        PropertyValues::U8(v) => v.reserve(n),
+        PropertyValues::I16(v) => v.reserve(n),
+        PropertyValues::U16(v) => v.reserve(n),
+        PropertyValues::I32(v) => v.reserve(n),
+        PropertyValues::U32(v) => v.reserve(n),
+        PropertyValues::F32(v) => v.reserve(n),
+        PropertyValues::F64(v) => v.reserve(n),
+    }
+}
+
 fn scalar_kind(p: Option<&PropertyDef>) -> Option<Kind> {
     match &p?.data_type {
         PropertyType::Scalar(t) => Some(kind_of(t)),
@@ -389,7 +421,6 @@ fn plan_vertex(
     sinks: &mut Vec<Sink>,
     report: &mut ReadReport,
 ) -> Result<VertexPlan> {
-    let n = e.count;
     let index_of = |name: &str| e.properties.keys().position(|k| k == name);
     let mut add = |roles: &mut [Role], name: &str, sink: Sink| -> usize {
         let i = index_of(name).expect("planned property exists");
@@ -401,7 +432,7 @@ fn plan_vertex(
     for (k, name) in ["x", "y", "z"].into_iter().enumerate() {
         match e.properties.get(name).map(|p| &p.data_type) {
             Some(PropertyType::Scalar(_)) => {
-                coords[k] = add(roles, name, Sink::F64(Vec::with_capacity(n)));
+                coords[k] = add(roles, name, Sink::F64(Vec::new()));
             }
             Some(PropertyType::List(..)) => {
                 return Err(Error::format(
@@ -429,7 +460,7 @@ fn plan_vertex(
         &[["nx", "ny", "nz"], ["normal_x", "normal_y", "normal_z"]],
         &|_| true,
     )
-    .map(|s| s.map(|name| add(roles, name, Sink::F64(Vec::with_capacity(n)))));
+    .map(|s| s.map(|name| add(roles, name, Sink::F64(Vec::new()))));
     let color_sets = [
         ["red", "green", "blue"],
         ["diffuse_red", "diffuse_green", "diffuse_blue"],
@@ -439,7 +470,7 @@ fn plan_vertex(
     let mut depth_kind = None;
     let colors = set.map(|s| {
         depth_kind = scalar_kind(e.properties.get(s[0]));
-        s.map(|name| add(roles, name, Sink::Color(Vec::with_capacity(n))))
+        s.map(|name| add(roles, name, Sink::Color(Vec::new())))
     });
     let alpha_names: &[&str] = match set {
         Some(s) if s[0] == "diffuse_red" => &["diffuse_alpha", "alpha"],
@@ -453,7 +484,7 @@ fn plan_vertex(
             if depth_kind.is_none() {
                 depth_kind = scalar_kind(e.properties.get(*name));
             }
-            add(roles, name, Sink::Color(Vec::with_capacity(n)))
+            add(roles, name, Sink::Color(Vec::new()))
         });
     let depth = match depth_kind {
         Some(Kind::U16) => ColorDepth::U16,
@@ -467,7 +498,7 @@ fn plan_vertex(
         }
         match &p.data_type {
             PropertyType::Scalar(t) => {
-                sinks.push(Sink::Values(kind_of(t).empty_values(n)));
+                sinks.push(Sink::Values(kind_of(t).empty_values(0)));
                 roles[i] = Role::Sink(sinks.len() - 1);
                 props.push((p.name.clone(), sinks.len() - 1));
             }
@@ -518,7 +549,7 @@ fn plan_face(
         }
         match &p.data_type {
             PropertyType::Scalar(t) => {
-                sinks.push(Sink::Values(kind_of(t).empty_values(e.count)));
+                sinks.push(Sink::Values(kind_of(t).empty_values(0)));
                 roles[i] = Role::Sink(sinks.len() - 1);
                 props.push((p.name.clone(), sinks.len() - 1));
             }
@@ -747,6 +778,12 @@ fn decode_rows<S: Source>(
     faces: &mut Faces,
 ) -> std::result::Result<(), (usize, FormatProblem, String)> {
     let props: Vec<&PropertyDef> = e.properties.values().collect();
+    // The count was checked against the bytes present, so this is bounded.
+    for role in roles {
+        if let Role::Sink(i) = role {
+            sinks[*i].reserve(e.count);
+        }
+    }
     let mut row: Vec<(usize, Num)> = Vec::with_capacity(props.len());
     let mut idx: Vec<u32> = Vec::new();
     for r in 0..e.count {
@@ -810,6 +847,59 @@ fn decode_rows<S: Source>(
 // ---------------------------------------------------------------------------
 // Reading
 // ---------------------------------------------------------------------------
+
+/// Binary fast path for the vertex element: decodes positions, normals and
+/// colours in one pass each, straight into their final vectors, and marks
+/// their sinks [`Sink::Done`]. `data` holds exactly `e.count` rows.
+fn decode_direct(
+    e: &ElementDef,
+    roles: &[Role],
+    sinks: &mut [Sink],
+    vp: &VertexPlan,
+    data: &[u8],
+    big: bool,
+) -> Direct {
+    let stride = data.len() / e.count.max(1);
+    let n = e.count;
+    // Offset and kind of the property feeding each sink.
+    let mut at = vec![(0usize, Kind::U8); sinks.len()];
+    let mut off = 0;
+    for (p, role) in e.properties.values().zip(roles) {
+        if let PropertyType::Scalar(t) = &p.data_type {
+            if let Role::Sink(s) = role {
+                at[*s] = (off, kind_of(t));
+            }
+            off += kind_of(t).size();
+        }
+    }
+    let mut group = |ix: [usize; 3]| {
+        for i in ix {
+            sinks[i] = Sink::Done;
+        }
+        (ix.map(|i| at[i].0), ix.map(|i| at[i].1))
+    };
+    let (o, k) = group(vp.coords);
+    let positions = column3(data, n, stride, o, k, big, |[x, y, z]| {
+        nalgebra::Point3::new(x.to_f64(), y.to_f64(), z.to_f64())
+    });
+    let normals = vp.normals.map(|ix| {
+        let (o, k) = group(ix);
+        column3(data, n, stride, o, k, big, |[x, y, z]| {
+            nalgebra::Vector3::new(x.to_f64(), y.to_f64(), z.to_f64())
+        })
+    });
+    let colors = vp.colors.map(|ix| {
+        let (o, k) = group(ix);
+        column3(data, n, stride, o, k, big, |[r, g, b]| {
+            [r.to_color(), g.to_color(), b.to_color()]
+        })
+    });
+    Direct {
+        positions: Some(positions),
+        normals,
+        colors,
+    }
+}
 
 /// Minimum body bytes of one element: binary sizes of its scalars and list
 /// counts; in ASCII one byte per value (a loose bound that only guards
@@ -899,6 +989,7 @@ pub(crate) fn parse(
         cpos: 0,
     };
     let mut stopped_early = false;
+    let mut direct = Direct::default();
     for (ei, e) in ph.elements.iter().enumerate() {
         if !want_faces && ei > vertex_pos {
             stopped_early = true;
@@ -944,6 +1035,9 @@ pub(crate) fn parse(
                     ));
                 }
                 let data = &body[bin.pos..bin.pos + len];
+                if let (true, Some(vp)) = (ei == vertex_pos, &vplan) {
+                    direct = decode_direct(e, &roles, &mut sinks, vp, data, big);
+                }
                 let mut off = 0;
                 for (p, role) in e.properties.values().zip(&roles) {
                     let PropertyType::Scalar(t) = &p.data_type else {
@@ -952,6 +1046,7 @@ pub(crate) fn parse(
                     let k = kind_of(t);
                     if let Role::Sink(s) = *role {
                         sinks[s] = match &sinks[s] {
+                            Sink::Done => Sink::Done,
                             Sink::F64(_) => Sink::F64(column_f64(data, n, stride, off, k, big)),
                             Sink::Color(_) => {
                                 Sink::Color(column_color(data, n, stride, off, k, big))
@@ -1005,9 +1100,18 @@ pub(crate) fn parse(
     let vp = vplan.expect("vertex element planned");
     let mut taken: Vec<Option<Sink>> = sinks.into_iter().map(Some).collect();
     let mut take = |i: usize| taken[i].take().expect("each sink is used once");
-    let [x, y, z] = vp.coords.map(|i| take(i).into_f64());
-    let mut cloud = PointCloud::from_positions(positions_from(x, y, z));
+    let positions = match direct.positions {
+        Some(p) => p,
+        None => {
+            let [x, y, z] = vp.coords.map(|i| take(i).into_f64());
+            positions_from(x, y, z)
+        }
+    };
+    let mut cloud = PointCloud::from_positions(positions);
     cloud.normals = vp.normals.map(|ix| {
+        if let Some(n) = direct.normals.take() {
+            return n;
+        }
         let [a, b, c] = ix.map(|i| take(i).into_f64());
         a.into_iter()
             .zip(b)
@@ -1016,6 +1120,9 @@ pub(crate) fn parse(
             .collect()
     });
     cloud.colors = vp.colors.map(|ix| {
+        if let Some(c) = direct.colors.take() {
+            return c;
+        }
         let [r, g, b] = ix.map(|i| take(i).into_color());
         r.into_iter()
             .zip(g)
