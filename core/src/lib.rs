@@ -12,6 +12,7 @@ pub mod error;
 pub mod geometry;
 pub mod io;
 pub mod metrics;
+pub mod segment;
 pub mod spatial;
 pub mod synth;
 
