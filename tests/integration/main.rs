@@ -1,2 +1,3 @@
 //! plantscan integration tests: one binary, one module per area.
 mod synth;
+mod io;
