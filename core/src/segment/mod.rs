@@ -64,3 +64,50 @@ impl Segmentation {
         self.leaves.len()
     }
 }
+
+/// A display colour for leaf `id` (RGB in `[0, 1]`): distinct hues spaced by
+/// the golden angle, so neighbouring ids differ; stem points are drawn
+/// brown and unlabelled points grey by [`organ_leaf_color`].
+pub fn leaf_color(id: u32) -> [f32; 3] {
+    let h = (id as f64 * 0.618_033_988_749_895).fract();
+    let (s, v) = (0.75, 0.95);
+    let i = (h * 6.0).floor();
+    let f = h * 6.0 - i;
+    let (p, q, t) = (v * (1.0 - s), v * (1.0 - s * f), v * (1.0 - s * (1.0 - f)));
+    let (r, g, b) = match i as u32 % 6 {
+        0 => (v, t, p),
+        1 => (q, v, p),
+        2 => (p, v, t),
+        3 => (p, q, v),
+        4 => (t, p, v),
+        _ => (v, p, q),
+    };
+    [r as f32, g as f32, b as f32]
+}
+
+/// The display colour of a point with organ code `organ` and leaf id `leaf`.
+pub fn organ_leaf_color(organ: u8, leaf: u32) -> [f32; 3] {
+    match organ {
+        ORGAN_STEM => [0.55, 0.35, 0.17],
+        ORGAN_LEAF if leaf > 0 => leaf_color(leaf),
+        _ => [0.6, 0.6, 0.6],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn leaf_colours_are_distinct_and_in_range() {
+        let cols: Vec<[f32; 3]> = (1..=40).map(leaf_color).collect();
+        for (i, a) in cols.iter().enumerate() {
+            assert!(a.iter().all(|c| (0.0..=1.0).contains(c)));
+            if let Some(b) = cols.get(i + 1) {
+                let d: f32 = a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum();
+                assert!(d > 0.2, "leaves {} and {} look alike", i + 1, i + 2);
+            }
+        }
+        assert_ne!(organ_leaf_color(ORGAN_STEM, 0), organ_leaf_color(ORGAN_NONE, 0));
+    }
+}
