@@ -30,7 +30,7 @@
 //!   faces that use a dropped vertex are removed too and the other faces are
 //!   re-indexed.
 //! * [`NonFinitePolicy::Refuse`] fails with
-//!   [`FormatProblem::NonFinite`](crate::error::FormatProblem::NonFinite),
+//!   [`FormatProblem::NonFinite`],
 //!   naming the first offending point.
 //!
 //! Non-finite normals, colours or properties are kept as they are.

@@ -53,6 +53,10 @@ pub fn parse_pcd_bytes(bytes: &[u8], opts: &ReadOptions) -> Result<(PointCloud, 
     parse(bytes, Path::new("<memory>"), opts)
 }
 
+/// Most values a point may have (sum of `COUNT`s), to bound per-field
+/// bookkeeping.
+const MAX_COMPONENTS: usize = 1 << 16;
+
 /// One declared field.
 #[derive(Debug, Clone)]
 struct Field {
@@ -277,6 +281,14 @@ fn parse_header(bytes: &[u8], path: &Path, max_elements: u64) -> Result<PcdHeade
             return Err(bad(format!("field `{}` is declared twice", f.name)));
         }
         fields.push(f);
+    }
+    let components: usize = fields.iter().map(|f| f.count).sum();
+    if components > MAX_COMPONENTS {
+        return Err(Error::format(
+            path,
+            FormatProblem::TooLarge,
+            format!("the fields have {components} values a point in all (at most {MAX_COMPONENTS} are supported)"),
+        ));
     }
     let wh = match (width, height) {
         (Some(w), Some(h)) => w.checked_mul(h),
@@ -670,7 +682,9 @@ pub(crate) fn parse(
                 body.len(),
             )?;
             out = Out::new(&plan, n);
-            decode_ascii(path, &plan, &h, body, &mut out)?;
+            if n > 0 {
+                decode_ascii(path, &plan, &h, body, &mut out)?;
+            }
         }
         Data::Binary => {
             check_available(

@@ -15,7 +15,7 @@
 //! `normal_x normal_y normal_z` (normals); `red green blue`,
 //! `diffuse_red diffuse_green diffuse_blue` or `r g b` of type `uchar`,
 //! `ushort`, `float` or `double` (colours, with
-//! [`ColorDepth`](crate::cloud::ColorDepth) from the type of red) and `alpha`
+//! [`ColorDepth`] from the type of red) and `alpha`
 //! / `diffuse_alpha` / `a`. Every other scalar vertex property becomes a
 //! [`Property`] with its name and type; vertex list properties are skipped
 //! with a warning. The `face` element's `vertex_indices` (or `vertex_index`)

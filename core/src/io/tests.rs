@@ -766,6 +766,7 @@ fn bad_pcd_inputs() {
         ("lying lzf sizes", lying, TooLarge, "compressed"),
         ("unknown data", head("x y z", "1", "zip").into_bytes(), Unsupported, "zip"),
         ("utf8", b"VERSION 0.7\nFIELDS x y \xff\n".to_vec(), BadHeader, "UTF-8"),
+        ("too many values", b"VERSION 0.7\nFIELDS x y z h\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 70000\nPOINTS 0\nDATA ascii\n".to_vec(), TooLarge, "70003"),
     ];
     for (name, bytes, kind, needle) in cases {
         let p = write_file(d.path(), &format!("{}.pcd", name.replace(' ', "_")), &bytes);
