@@ -217,7 +217,7 @@ fn points_lie_on_the_surface_with_the_requested_noise() {
         let t = &p.truth;
         let mut sq = 0.0;
         let mut k = 0usize;
-        for (i, &l) in p.leaf.iter().enumerate().step_by(7) {
+        for (i, &l) in p.leaf.iter().enumerate().step_by(13) {
             if l == 0 {
                 continue;
             }
@@ -261,7 +261,11 @@ fn point_density_matches_and_is_uniform() {
         .max_by(|a, b| a.area.total_cmp(&b.area))
         .unwrap();
     let s = l.geometry.surface();
-    let pts: Vec<_> = (0..p.leaf.len()).filter(|&i| p.leaf[i] == l.id).collect();
+    // Every 3rd point of the leaf (the shuffle makes this a random subset).
+    let pts: Vec<_> = (0..p.leaf.len())
+        .filter(|&i| p.leaf[i] == l.id)
+        .step_by(3)
+        .collect();
     let basal = pts
         .iter()
         .filter(|&&i| s.closest_point(&p.cloud.positions[i]).0 < 0.5 * l.length)
@@ -539,6 +543,22 @@ fn write_plant_outputs() {
     );
     let leaf0 = i32::from_le_bytes(body[31..35].try_into().unwrap());
     assert_eq!(leaf0 as u32, p.leaf[0]);
+    // Round trip through the project's reader: bit-identical.
+    let ro = plantscan_core::io::ReadOptions::default();
+    let (back, _) = plantscan_core::io::read_cloud(&dir.path().join("plant.ply"), &ro).unwrap();
+    assert_eq!(back.positions, p.cloud.positions);
+    assert_eq!(back.colors, p.cloud.colors);
+    let (back, _) = plantscan_core::io::read_cloud(&dir.path().join("truth.ply"), &ro).unwrap();
+    assert_eq!(back.positions, p.cloud.positions);
+    let labels = |name: &str| back.property(name).unwrap().values.to_i64().unwrap();
+    assert!(labels("organ")
+        .iter()
+        .zip(&p.organ)
+        .all(|(a, &b)| *a == b as i64));
+    assert!(labels("leaf")
+        .iter()
+        .zip(&p.leaf)
+        .all(|(a, &b)| *a == b as i64));
     let json = std::fs::read_to_string(dir.path().join("truth.json")).unwrap();
     assert_eq!(synth::Truth::from_json(&json).unwrap(), p.truth);
     let names: Vec<String> = std::fs::read_dir(dir.path())

@@ -513,6 +513,16 @@ impl Surface for LeafSurface {
         (e.p, e.ps.cross(&e.pt))
     }
 
+    fn area_element_row(&self, u: f64, vs: &[f64]) -> Vec<f64> {
+        let sl = self.slice(u);
+        vs.iter()
+            .map(|&v| {
+                let e = self.eval_on(&sl, v);
+                e.ps.cross(&e.pt).norm()
+            })
+            .collect()
+    }
+
     fn grid(&self) -> (usize, usize) {
         (
             ((self.geom.length / 0.4).ceil() as usize).clamp(24, 256),

@@ -8,7 +8,7 @@ use rand_distr::{Distribution, StandardNormal};
 
 use super::leaf::{LeafGeometry, LeafSurface};
 use super::paint::Paint;
-use super::species::{gerp, lerp};
+use super::species::{gerp, lerp, powerp};
 use super::stem::{Arc, Cap, Tube};
 use super::surface::Surface;
 use super::SynthOptions;
@@ -134,23 +134,34 @@ impl PlantModel {
     }
 }
 
-/// Lowest clearance of a blade above the ground or the pot (negative =
-/// penetrates), on a 48×9 lattice.
+/// The lowest admissible height at horizontal position `(x, y)`: the ground,
+/// or inside a pot its soil, over the pot wall its rim (sloping away outside).
+fn floor_z(x: f64, y: f64, pot: Option<&Pot>) -> f64 {
+    let r = x.hypot(y);
+    match pot {
+        Some(pot) if r <= pot.outer_radius(pot.soil_z) - pot.wall - 0.3 => pot.soil_z,
+        Some(pot) if r <= pot.top_radius + 1.0 => pot.height,
+        Some(pot) if r <= pot.top_radius + 3.0 => {
+            pot.height - (r - pot.top_radius - 1.0) * 0.5 * pot.height
+        }
+        _ => 0.0,
+    }
+}
+
+/// Lowest clearance of a blade above the floor (negative = too low), on a
+/// 48×9 lattice. The clearance required is [`CLEARANCE`], or the stipule's
+/// own height above the floor if that is less (rosette blades start at the
+/// soil).
 fn clearance(s: &LeafSurface, pot: Option<&Pot>) -> f64 {
-    let len = s.geometry().length;
+    let g = s.geometry();
+    let len = g.length;
+    let st = g.stipule;
+    let needed = CLEARANCE.min((st.z - floor_z(st.x, st.y, pot)).max(0.0));
     let mut m = f64::INFINITY;
     for i in 0..=48 {
         for j in 0..=8 {
             let p = s.point(len * i as f64 / 48.0, -1.0 + 0.25 * j as f64);
-            let floor = match pot {
-                Some(pot) if p.x.hypot(p.y) <= pot.top_radius + 1.0 => pot.height,
-                Some(pot) if p.x.hypot(p.y) <= pot.top_radius + 3.0 => {
-                    // sloping away over the rim
-                    pot.height - (p.x.hypot(p.y) - pot.top_radius - 1.0) * 2.0
-                }
-                _ => 0.0,
-            };
-            m = m.min(p.z - floor - CLEARANCE);
+            m = m.min(p.z - floor_z(p.x, p.y, pot) - needed + 1e-9);
         }
     }
     m
@@ -226,7 +237,7 @@ pub(crate) fn build(opts: &SynthOptions, rng: &mut ChaCha8Rng) -> PlantModel {
     };
 
     let az0 = rng.random_range(0.0..360.0);
-    let blade_len = gerp(sp.leaf_length, st);
+    let blade_len = powerp(sp.leaf_length, st, sp.leaf_growth);
     let width_ratio = lerp(sp.width_ratio, st);
     let curl_lower = lerp(sp.curl_deg, st);
     let k = opts.curl;
@@ -344,7 +355,7 @@ pub(crate) fn build(opts: &SynthOptions, rng: &mut ChaCha8Rng) -> PlantModel {
                 if curl_deg > 3.0 {
                     curl_deg *= 0.85;
                 } else {
-                    elevation_deg += 3.0;
+                    elevation_deg = (elevation_deg + 3.0).min(85.0);
                 }
             }
         };

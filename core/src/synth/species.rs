@@ -76,6 +76,7 @@ impl Species {
                 first_node: 0.18,
                 internode_gamma: 1.0,
                 leaf_length: (3.0, 10.0),
+                leaf_growth: 1.3,
                 width_ratio: (0.42, 0.42),
                 profile: (0.0, 0.8, 1.2),
                 petiole_frac: 0.35,
@@ -109,6 +110,7 @@ impl Species {
                 first_node: 0.15,
                 internode_gamma: 1.0,
                 leaf_length: (4.0, 25.0),
+                leaf_growth: 1.3,
                 width_ratio: (0.6, 0.6),
                 profile: (0.0, 0.6, 1.0),
                 petiole_frac: 0.3,
@@ -142,6 +144,7 @@ impl Species {
                 first_node: 0.03,
                 internode_gamma: 1.15,
                 leaf_length: (8.0, 85.0),
+                leaf_growth: 0.7,
                 width_ratio: (0.16, 0.10),
                 profile: (0.3, 1.5, 0.8),
                 petiole_frac: 0.0,
@@ -152,9 +155,9 @@ impl Species {
                     width: 0.4,
                     min: 0.3,
                 },
-                elevation_deg: (55.0, 70.0),
+                elevation_deg: (60.0, 75.0),
                 petiole_elevation_deg: 0.0,
-                curl_deg: (40.0, 150.0),
+                curl_deg: (25.0, 150.0),
                 inner_curl_deg: None,
                 curl_gamma: 1.8,
                 fold_deg: 18.0,
@@ -175,6 +178,7 @@ impl Species {
                 first_node: 0.1,
                 internode_gamma: 1.0,
                 leaf_length: (4.0, 20.0),
+                leaf_growth: 1.3,
                 width_ratio: (0.85, 0.85),
                 profile: (0.0, 1.6, 0.6),
                 petiole_frac: 0.0,
@@ -204,6 +208,7 @@ impl Species {
                 first_node: 0.1,
                 internode_gamma: 1.2,
                 leaf_length: (6.0, 50.0),
+                leaf_growth: 1.3,
                 width_ratio: (0.45, 0.45),
                 profile: (0.0, 0.9, 0.5),
                 petiole_frac: 0.15,
@@ -303,8 +308,12 @@ pub struct SpeciesParams {
     /// Node spacing exponent: node `i` of `n` sits at
     /// `first + (1 − first)·(i/(n−1))^gamma` of the stem height.
     pub internode_gamma: f64,
-    /// Blade length (midrib arc length) of the largest leaf.
+    /// Blade length (midrib arc length) of the largest leaf; grows as
+    /// `L0 + (L1 − L0)·stage^leaf_growth`.
     pub leaf_length: (f64, f64),
+    /// Exponent of the blade-length growth curve (< 1: leaves reach their
+    /// size early, as in maize).
+    pub leaf_growth: f64,
     /// Flattened width over blade length, `2·W / L`.
     pub width_ratio: (f64, f64),
     /// Width profile `(u0, p, q)`: `w(u) ∝ (u + u0)^p (1 − u)^q`.
@@ -356,6 +365,11 @@ pub struct SpeciesParams {
 /// Linear interpolation of a `(seedling, mature)` pair.
 pub(crate) fn lerp(p: (f64, f64), stage: f64) -> f64 {
     p.0 + (p.1 - p.0) * stage
+}
+
+/// Power-curve interpolation `p0 + (p1 − p0)·stage^a`.
+pub(crate) fn powerp(p: (f64, f64), stage: f64, a: f64) -> f64 {
+    p.0 + (p.1 - p.0) * stage.powf(a)
 }
 
 /// Geometric interpolation of a positive `(seedling, mature)` pair.

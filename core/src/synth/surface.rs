@@ -34,6 +34,11 @@ pub(crate) trait Surface: Send + Sync {
         (self.eval(u, v), pu.cross(&pv))
     }
 
+    /// Area elements `|P_u × P_v|` at `(u, v)` for every `v` in `vs`.
+    fn area_element_row(&self, u: f64, vs: &[f64]) -> Vec<f64> {
+        vs.iter().map(|&v| self.eval_n(u, v).1.norm()).collect()
+    }
+
     /// Sampling grid resolution `(cells along u, cells along v)`.
     fn grid(&self) -> (usize, usize);
 
@@ -97,8 +102,10 @@ pub(crate) struct Sampler {
 const JMAX_SAFETY: f64 = 1.15;
 
 impl Sampler {
-    /// Builds the table: `J_max` per cell from a 3×3 lattice of evaluations
-    /// (corners pulled 1e-7 inside the domain) times a safety factor.
+    /// Builds the table: `J_max` per cell is the maximum of the area element
+    /// on the cell's 3×3 sub-lattice (a `(2·nu+1)×(2·nv+1)` lattice shared
+    /// between neighbouring cells, pulled 1e-7 inside the domain's edges),
+    /// times a safety factor.
     pub fn new(s: &dyn Surface) -> Sampler {
         let [u0, u1, v0, v1] = s.domain();
         let (nu, nv) = s.grid();
@@ -106,19 +113,24 @@ impl Sampler {
         let dv = (v1 - v0) / nv as f64;
         let eps_u = 1e-7 * (u1 - u0);
         let eps_v = 1e-7 * (v1 - v0);
+        let vs: Vec<f64> = (0..=2 * nv)
+            .map(|b| (v0 + 0.5 * dv * b as f64).clamp(v0 + eps_v, v1 - eps_v))
+            .collect();
+        let rows: Vec<Vec<f64>> = (0..=2 * nu)
+            .into_par_iter()
+            .map(|a| {
+                let u = (u0 + 0.5 * du * a as f64).clamp(u0 + eps_u, u1 - eps_u);
+                s.area_element_row(u, &vs)
+            })
+            .collect();
         let jmax: Vec<f64> = (0..nu * nv)
             .map(|c| {
                 let (i, j) = (c / nv, c % nv);
                 let mut m: f64 = 0.0;
-                for a in 0..3 {
-                    for b in 0..3 {
-                        let u =
-                            (u0 + du * (i as f64 + a as f64 / 2.0)).clamp(u0 + eps_u, u1 - eps_u);
-                        let v =
-                            (v0 + dv * (j as f64 + b as f64 / 2.0)).clamp(v0 + eps_v, v1 - eps_v);
-                        let j = s.eval_n(u, v).1.norm();
-                        if j.is_finite() {
-                            m = m.max(j);
+                for row in &rows[2 * i..=2 * i + 2] {
+                    for &x in &row[2 * j..=2 * j + 2] {
+                        if x.is_finite() {
+                            m = m.max(x);
                         }
                     }
                 }
