@@ -131,6 +131,178 @@ impl Plane {
     }
 }
 
+/// Total-least-squares plane through `points` (the PCA plane: through the
+/// mean, normal along the direction of least variance) and the RMS of the
+/// point-to-plane distances. `None` for fewer than three points or when the
+/// points do not span a plane (all identical or collinear).
+pub fn fit_plane<'a, I>(points: I) -> Option<(Plane, f64)>
+where
+    I: IntoIterator<Item = &'a Point3<f64>>,
+    I::IntoIter: Clone,
+{
+    let it = points.into_iter();
+    if it.clone().take(3).count() < 3 {
+        return None;
+    }
+    let pca = Pca::fit(it)?;
+    // Collinear or identical points: the two smallest variances are ~0.
+    if pca.variances[1].is_nan()
+        || pca.variances[1] <= 1e-24 * pca.variances[0].max(f64::MIN_POSITIVE)
+    {
+        return None;
+    }
+    let plane = Plane::from_point_normal(&pca.mean, &pca.axes[2])?;
+    Some((plane, pca.variances[2].sqrt()))
+}
+
+/// Options of [`ransac_plane`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RansacPlaneOptions {
+    /// Inlier distance threshold, in model units (> 0).
+    pub threshold: f64,
+    /// Number of random 3-point hypotheses (run in parallel).
+    pub iterations: usize,
+    /// Seed of the deterministic sampler: the same seed gives the same plane
+    /// whatever the number of threads.
+    pub seed: u64,
+    /// Only accept planes whose normal is within this angle (radians) of
+    /// the given direction (either sign), e.g. a known up axis.
+    pub normal_hint: Option<(Vector3<f64>, f64)>,
+    /// Least-squares refinement rounds on the inliers (each round refits and
+    /// recounts; stops early when the inlier count does not grow).
+    pub refine_rounds: usize,
+}
+
+impl Default for RansacPlaneOptions {
+    fn default() -> Self {
+        RansacPlaneOptions {
+            threshold: 1.0,
+            iterations: 1000,
+            seed: 0,
+            normal_hint: None,
+            refine_rounds: 3,
+        }
+    }
+}
+
+/// Result of [`ransac_plane`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlaneFit {
+    /// The fitted plane (normal sign arbitrary).
+    pub plane: Plane,
+    /// Indices of the points within the threshold of `plane`, ascending.
+    pub inliers: Vec<usize>,
+    /// RMS distance of the inliers to the plane.
+    pub rms: f64,
+}
+
+/// RANSAC plane detection followed by least-squares refinement on the
+/// inliers. Hypotheses are evaluated in parallel, each drawn from its own
+/// generator seeded from `(seed, iteration)`, and the best count wins (ties:
+/// lowest iteration), so results are deterministic. Non-finite points are
+/// never inliers. `None` when no hypothesis can be formed (fewer than three
+/// distinct non-collinear finite points, or none satisfying `normal_hint`)
+/// or `threshold` is not positive and finite.
+pub fn ransac_plane(points: &[Point3<f64>], opts: &RansacPlaneOptions) -> Option<PlaneFit> {
+    use rand::{Rng, SeedableRng};
+    use rayon::prelude::*;
+
+    let thr = opts.threshold;
+    if !(thr > 0.0 && thr.is_finite()) || points.len() < 3 {
+        return None;
+    }
+    let finite: Vec<usize> = (0..points.len())
+        .filter(|&i| points[i].iter().all(|c| c.is_finite()))
+        .collect();
+    if finite.len() < 3 {
+        return None;
+    }
+    let hint_ok = |pl: &Plane| match opts.normal_hint {
+        None => true,
+        Some((dir, angle)) => {
+            let d = dir.try_normalize(1e-300);
+            d.is_none_or(|d| pl.normal.dot(&d).abs() >= angle.cos())
+        }
+    };
+    let count = |pl: &Plane| {
+        finite
+            .iter()
+            .filter(|&&i| pl.signed_distance(&points[i]).abs() <= thr)
+            .count()
+    };
+    let best = (0..opts.iterations.max(1))
+        .into_par_iter()
+        .filter_map(|it| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+                opts.seed ^ (it as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            );
+            for _ in 0..8 {
+                let a = finite[rng.random_range(0..finite.len())];
+                let b = finite[rng.random_range(0..finite.len())];
+                let c = finite[rng.random_range(0..finite.len())];
+                if a == b || b == c || a == c {
+                    continue;
+                }
+                if let Some(pl) = Plane::from_points(&points[a], &points[b], &points[c]) {
+                    if hint_ok(&pl) {
+                        return Some((count(&pl), it, pl));
+                    }
+                }
+            }
+            None
+        })
+        .reduce_with(|x, y| {
+            if (y.0, std::cmp::Reverse(y.1)) > (x.0, std::cmp::Reverse(x.1)) {
+                y
+            } else {
+                x
+            }
+        })?;
+    let (mut n_best, _, mut plane) = best;
+    let inliers_of = |pl: &Plane| -> Vec<usize> {
+        finite
+            .iter()
+            .copied()
+            .filter(|&i| pl.signed_distance(&points[i]).abs() <= thr)
+            .collect()
+    };
+    let mut inliers = inliers_of(&plane);
+    for _ in 0..opts.refine_rounds {
+        let Some((refit, _)) = fit_plane(inliers.iter().map(|&i| &points[i])) else {
+            break;
+        };
+        if !hint_ok(&refit) {
+            break;
+        }
+        let new_inliers = inliers_of(&refit);
+        if new_inliers.len() < n_best {
+            break;
+        }
+        let grew = new_inliers.len() > n_best;
+        n_best = new_inliers.len();
+        plane = refit;
+        inliers = new_inliers;
+        if !grew {
+            break;
+        }
+    }
+    let rms = if inliers.is_empty() {
+        0.0
+    } else {
+        (inliers
+            .iter()
+            .map(|&i| plane.signed_distance(&points[i]).powi(2))
+            .sum::<f64>()
+            / inliers.len() as f64)
+            .sqrt()
+    };
+    Some(PlaneFit {
+        plane,
+        inliers,
+        rms,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -172,5 +344,57 @@ mod tests {
             &Point3::new(2.0, 2.0, 2.0)
         )
         .is_none());
+    }
+
+    #[test]
+    fn least_squares_and_ransac_planes() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let n = Vector3::new(0.3, -0.2, 1.0).normalize();
+        let (u, v) = (
+            n.cross(&Vector3::x()).normalize(),
+            n.cross(&Vector3::x()).normalize().cross(&n),
+        );
+        let mut pts: Vec<Point3<f64>> = (0..2000)
+            .map(|_| {
+                let (a, b): (f64, f64) = (rng.random_range(-5.0..5.0), rng.random_range(-5.0..5.0));
+                Point3::from(u * a + v * b + n * (2.0 + rng.random_range(-0.01..0.01)))
+            })
+            .collect();
+        let (pl, rms) = fit_plane(&pts).unwrap();
+        assert!(pl.normal.dot(&n).abs() > 1.0 - 1e-6);
+        assert!(rms < 0.01);
+        // 40 % clutter.
+        pts.extend((0..1300).map(|_| {
+            Point3::new(
+                rng.random_range(-5.0..5.0),
+                rng.random_range(-5.0..5.0),
+                rng.random_range(-5.0..5.0),
+            )
+        }));
+        pts.push(Point3::new(f64::NAN, 0.0, 0.0));
+        let opts = RansacPlaneOptions {
+            threshold: 0.03,
+            iterations: 200,
+            seed: 9,
+            ..Default::default()
+        };
+        let fit = ransac_plane(&pts, &opts).unwrap();
+        assert!(fit.plane.normal.dot(&n).abs() > 1.0 - 1e-5);
+        assert!(fit.inliers.len() >= 2000 && fit.inliers.len() < 2100);
+        assert_eq!(fit, ransac_plane(&pts, &opts).unwrap(), "deterministic");
+        // A hint excluding the true normal finds no plane like it.
+        let hinted = RansacPlaneOptions {
+            normal_hint: Some((u, 0.2)),
+            ..opts
+        };
+        let other = ransac_plane(&pts, &hinted).unwrap();
+        assert!(other.plane.normal.dot(&u).abs() >= 0.2f64.cos() - 1e-9);
+        assert!(other.inliers.len() < 1000);
+        assert!(fit_plane(&[Point3::origin(); 5]).is_none());
+        assert!(ransac_plane(&pts[..2], &opts).is_none());
+        let line: Vec<_> = (0..10).map(|i| Point3::new(i as f64, 0.0, 0.0)).collect();
+        assert!(ransac_plane(&line, &opts).is_none());
+        assert!(fit_plane(&line).is_none());
     }
 }

@@ -42,6 +42,14 @@ pub const MAX_COORDINATE: f64 = 1e150;
 /// Number of distinct locations processed per rayon task in batch helpers.
 const CHUNK: usize = 512;
 
+/// Smallest number of distinct locations for which batch helpers use the
+/// uniform grid.
+const GRID_MIN: usize = 20_000;
+
+/// Largest mean number of candidates per query for which the grid beats
+/// the tree.
+const GRID_MAX_CANDIDATES: f64 = 600.0;
+
 type Tree = ImmutableKdTree<f64, 3>;
 type Metric = SquaredEuclidean<f64>;
 
@@ -186,6 +194,12 @@ pub struct SpatialIndex {
     loc: Vec<u32>,
     /// Number of indexed points (`orig.len()`).
     indexed: usize,
+    /// Bounding box of the indexed points.
+    lo: [f64; 3],
+    hi: [f64; 3],
+    /// Batch helpers use a uniform grid from this many distinct locations
+    /// on (below it kiddo alone is as fast); tests lower it.
+    grid_min: usize,
 }
 
 impl std::fmt::Debug for SpatialIndex {
@@ -353,6 +367,9 @@ impl SpatialIndex {
             start,
             loc,
             indexed,
+            lo,
+            hi,
+            grid_min: GRID_MIN,
         }
     }
 
@@ -535,45 +552,85 @@ impl SpatialIndex {
         c
     }
 
-    /// Runs `per_group(u, group_buffer) -> G` for every distinct location in
-    /// parallel (Morton order, so neighbouring queries share cache) and
-    /// scatters the per-point results
-    /// `per_point(g, group_buffer, i, point_buffer)` back to
-    /// input order; non-indexed points get `missing(i)`.
-    fn par_map_groups<G, T, FG, FP, FM>(&self, per_group: FG, per_point: FP, missing: FM) -> Vec<T>
+    /// Runs `per_group(u, candidates, scratch, group_buffer) -> G` for every
+    /// distinct location in parallel and scatters the per-point results
+    /// `per_point(g, group_buffer, i, point_buffer)` back to input order;
+    /// non-indexed points get `missing(i)`.
+    ///
+    /// Without a grid, locations are visited in Morton order (neighbouring
+    /// queries share cache) and `candidates` is empty. With a grid, they are
+    /// visited cell by cell and `candidates` holds every location of the
+    /// cell's 3 × 3 × 3 block: all locations within `grid.cell`.
+    fn par_map_groups<G, T, FG, FP, FM>(
+        &self,
+        grid: Option<&Grid>,
+        per_group: FG,
+        per_point: FP,
+        missing: FM,
+    ) -> Vec<T>
     where
         G: Send,
         T: Send,
-        FG: Fn(usize, &mut Vec<Neighbor>) -> G + Sync,
+        FG: Fn(usize, &[(u32, [f64; 3])], &mut Vec<(f64, u32)>, &mut Vec<Neighbor>) -> G + Sync,
         FP: Fn(&G, &[Neighbor], usize, &mut Vec<Neighbor>) -> T + Sync,
         FM: Fn(usize) -> T + Sync,
     {
-        let nu = self.unique.len();
-        let chunks: Vec<Vec<T>> = (0..nu.div_ceil(CHUNK))
-            .into_par_iter()
-            .map(|c| {
-                let mut buf = Vec::new();
-                let mut group = Vec::new();
-                let lo = c * CHUNK;
-                let hi = (lo + CHUNK).min(nu);
-                let mut out = Vec::with_capacity(self.start[hi] as usize - self.start[lo] as usize);
-                for u in lo..hi {
-                    group.clear();
-                    let g = per_group(u, &mut group);
-                    for &m in self.members(u) {
-                        out.push(per_point(&g, &group, m as usize, &mut buf));
-                    }
+        let run = |ids: &mut dyn Iterator<Item = (usize, &[(u32, [f64; 3])])>,
+                   scratch: &mut Vec<(f64, u32)>,
+                   out: &mut Vec<(u32, T)>| {
+            let mut buf = Vec::new();
+            let mut group = Vec::new();
+            for (u, cands) in ids {
+                group.clear();
+                let g = per_group(u, cands, scratch, &mut group);
+                for &m in self.members(u) {
+                    out.push((m, per_point(&g, &group, m as usize, &mut buf)));
                 }
-                out
-            })
-            .collect();
+            }
+        };
+        let chunks: Vec<Vec<(u32, T)>> = match grid {
+            None => {
+                let nu = self.unique.len();
+                (0..nu.div_ceil(CHUNK))
+                    .into_par_iter()
+                    .map(|c| {
+                        let lo = c * CHUNK;
+                        let hi = (lo + CHUNK).min(nu);
+                        let mut out =
+                            Vec::with_capacity(self.start[hi] as usize - self.start[lo] as usize);
+                        let mut scratch = Vec::new();
+                        run(&mut (lo..hi).map(|u| (u, &[][..])), &mut scratch, &mut out);
+                        out
+                    })
+                    .collect()
+            }
+            Some(grid) => {
+                let ranges = grid.task_ranges(CHUNK);
+                ranges
+                    .into_par_iter()
+                    .map(|(c0, c1)| {
+                        let mut out = Vec::new();
+                        let mut scratch = Vec::new();
+                        let mut cands = Vec::new();
+                        for c in c0..c1 {
+                            grid.block(c, &self.unique, &mut cands);
+                            let ids = grid.members(c);
+                            run(
+                                &mut ids.iter().map(|&u| (u as usize, &cands[..])),
+                                &mut scratch,
+                                &mut out,
+                            );
+                        }
+                        out
+                    })
+                    .collect()
+            }
+        };
         let mut slots: Vec<Option<T>> = Vec::with_capacity(self.n);
         slots.resize_with(self.n, || None);
-        let mut j = 0usize;
         for chunk in chunks {
-            for t in chunk {
-                slots[self.orig[j] as usize] = Some(t);
-                j += 1;
+            for (i, t) in chunk {
+                slots[i as usize] = Some(t);
             }
         }
         slots
@@ -581,6 +638,96 @@ impl SpatialIndex {
             .enumerate()
             .map(|(i, s)| s.unwrap_or_else(|| missing(i)))
             .collect()
+    }
+
+    /// A grid of cell `cell` over the distinct locations, when there are
+    /// enough of them and the grid would hold few candidates per query.
+    fn grid(&self, cell: f64) -> Option<Grid> {
+        if self.unique.len() < self.grid_min.max(2) {
+            return None;
+        }
+        let g = Grid::new(&self.unique, self.lo, self.hi, cell)?;
+        (g.mean_candidates() <= GRID_MAX_CANDIDATES).then_some(g)
+    }
+
+    /// A grid for k-nearest queries: cells of 1.3 × the median distance to
+    /// the `k + 1`-th nearest location (estimated on a sample), so that most
+    /// queries are answered exactly from their block.
+    fn knn_grid(&self, k: usize) -> Option<Grid> {
+        let nu = self.unique.len();
+        if nu < self.grid_min.max(2) {
+            return None;
+        }
+        let want = NonZero::new((k + 1).min(nu))?;
+        let m = 256.min(nu);
+        let mut d: Vec<f64> = (0..m)
+            .into_par_iter()
+            .map(|s| {
+                let u = s * nu / m;
+                let res = self
+                    .tree
+                    .query(&self.unique[u])
+                    .nearest_n::<Metric>(want)
+                    .execute();
+                res.last().map_or(0.0, |r| r.distance.sqrt())
+            })
+            .collect();
+        let mid = d.len() / 2;
+        let median = *d.select_nth_unstable_by(mid, f64::total_cmp).1;
+        if median.is_nan() || median <= 0.0 {
+            return None;
+        }
+        self.grid(1.3 * median)
+    }
+
+    /// Fills `group` with the `k + 1` nearest points of location `u` (its own
+    /// members included), from the grid block `cands` when that provably
+    /// gives the exact answer, else from the tree.
+    fn knn_of_group_grid(
+        &self,
+        u: usize,
+        k: usize,
+        cands: &[(u32, [f64; 3])],
+        cell: f64,
+        scratch: &mut Vec<(f64, u32)>,
+        group: &mut Vec<Neighbor>,
+    ) {
+        group.clear();
+        let want = k.saturating_add(1).min(self.unique.len());
+        if want == 0 {
+            return;
+        }
+        if cands.len() >= want {
+            // Every location within `cell` of `u` is in the block; keep only
+            // those. When at least `want` remain, the `want` nearest of them
+            // are the exact answer.
+            let q = self.unique[u];
+            let c2 = cell * cell;
+            scratch.clear();
+            scratch.extend(cands.iter().filter_map(|&(v, p)| {
+                let d2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2);
+                (d2 <= c2).then_some((d2, v))
+            }));
+            if scratch.len() >= want {
+                let cmp = |a: &(f64, u32), b: &(f64, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+                if scratch.len() > want {
+                    scratch.select_nth_unstable_by(want - 1, cmp);
+                }
+                for &(d2, v) in &scratch[..want] {
+                    let d = d2.sqrt();
+                    for &m in self.members(v as usize) {
+                        group.push(Neighbor {
+                            index: m as usize,
+                            distance: d,
+                        });
+                    }
+                }
+                sort_neighbors(group);
+                group.truncate(k.saturating_add(1));
+                return;
+            }
+        }
+        self.knn_of_group(u, k, group);
     }
 
     /// Parallel map over the k nearest *other* points of every input point:
@@ -594,8 +741,11 @@ impl SpatialIndex {
         T: Send,
         F: Fn(usize, &[Neighbor]) -> T + Sync,
     {
+        let grid = if k == 0 { None } else { self.knn_grid(k) };
+        let cell = grid.as_ref().map_or(0.0, |g| g.cell);
         self.par_map_groups(
-            |u, group| self.knn_of_group(u, k, group),
+            grid.as_ref(),
+            |u, cands, scratch, group| self.knn_of_group_grid(u, k, cands, cell, scratch, group),
             |_, g, i, buf| {
                 buf.clear();
                 buf.extend(g.iter().filter(|n| n.index != i).take(k));
@@ -634,22 +784,38 @@ impl SpatialIndex {
         T: Send,
         F: Fn(usize, &[Neighbor]) -> T + Sync,
     {
+        let valid = r >= 0.0 && r.is_finite();
+        let grid = if valid { self.grid(r) } else { None };
         self.par_map_groups(
-            |u, v| {
-                if r >= 0.0 {
+            grid.as_ref(),
+            |u, cands, _, v| {
+                if !valid {
+                    return;
+                }
+                let mut push = |w: usize, d2: f64| {
+                    let d = d2.sqrt();
+                    for &m in self.members(w) {
+                        v.push(Neighbor {
+                            index: m as usize,
+                            distance: d,
+                        });
+                    }
+                };
+                if cands.is_empty() {
                     self.tree
                         .query(&self.unique[u])
                         .within::<Metric>(r * r)
                         .unsorted()
-                        .visit(|res| {
-                            let d = res.distance.sqrt();
-                            for &m in self.members(res.item as usize) {
-                                v.push(Neighbor {
-                                    index: m as usize,
-                                    distance: d,
-                                });
-                            }
-                        });
+                        .visit(|res| push(res.item as usize, res.distance));
+                } else {
+                    let q = self.unique[u];
+                    for &(w, p) in cands {
+                        let d2 =
+                            (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2);
+                        if d2 <= r * r {
+                            push(w as usize, d2);
+                        }
+                    }
                 }
             },
             |_, g, i, buf| {
@@ -664,15 +830,30 @@ impl SpatialIndex {
     /// Number of other points within distance `r` (inclusive) of every input
     /// point, in input order (0 for non-indexed points).
     pub fn radius_count_all(&self, r: f64) -> Vec<usize> {
+        let valid = r >= 0.0 && r.is_finite();
+        let grid = if valid { self.grid(r) } else { None };
         self.par_map_groups(
-            |u, _| {
+            grid.as_ref(),
+            |u, cands, _, _| {
                 let mut c = 0usize;
-                if r >= 0.0 {
+                if !valid {
+                    return c;
+                }
+                if cands.is_empty() {
                     self.tree
                         .query(&self.unique[u])
                         .within::<Metric>(r * r)
                         .unsorted()
                         .visit(|res| c += self.members(res.item as usize).len());
+                } else {
+                    let q = self.unique[u];
+                    for &(w, p) in cands {
+                        let d2 =
+                            (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2);
+                        if d2 <= r * r {
+                            c += self.members(w as usize).len();
+                        }
+                    }
                 }
                 c
             },
@@ -758,7 +939,38 @@ impl SpatialIndex {
             })
             .collect();
         let parent: Vec<AtomicU32> = (0..nu as u32).map(AtomicU32::new).collect();
-        if r >= 0.0 {
+        let grid = if r >= 0.0 && r.is_finite() {
+            self.grid(r)
+        } else {
+            None
+        };
+        if let Some(grid) = &grid {
+            let r2 = r * r;
+            grid.task_ranges(CHUNK)
+                .into_par_iter()
+                .for_each(|(c0, c1)| {
+                    let mut cands = Vec::new();
+                    for c in c0..c1 {
+                        grid.block(c, &self.unique, &mut cands);
+                        for &u in grid.members(c) {
+                            if !active[u as usize] {
+                                continue;
+                            }
+                            let q = self.unique[u as usize];
+                            for &(v, p) in &cands {
+                                if v > u && active[v as usize] {
+                                    let d2 = (p[0] - q[0]).powi(2)
+                                        + (p[1] - q[1]).powi(2)
+                                        + (p[2] - q[2]).powi(2);
+                                    if d2 <= r2 {
+                                        uf_union(&parent, u, v);
+                                    }
+                                }
+                            }
+                        }
+                    }
+                });
+        } else if r >= 0.0 {
             let r2 = r * r;
             (0..nu).into_par_iter().with_min_len(CHUNK).for_each(|u| {
                 if !active[u] {
@@ -825,6 +1037,153 @@ impl SpatialIndex {
             labels,
             sizes: comps.iter().map(|&c| size[c as usize]).collect(),
         }
+    }
+}
+
+/// A fast, non-cryptographic hasher for grid cell keys.
+#[derive(Default)]
+struct CellHasher(u64);
+
+impl std::hash::Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
+/// Distinct locations bucketed in a uniform grid of cubes of side `cell`:
+/// every location within `cell` of a point of a cell lies in that cell's
+/// 3 × 3 × 3 block. Cells are stored in Morton order.
+struct Grid {
+    cell: f64,
+    /// Cell coordinates (offset by one so that neighbours never underflow).
+    coords: Vec<[u32; 3]>,
+    /// CSR offsets into `ids`, one more than cells.
+    start: Vec<u32>,
+    /// Location ids grouped by cell.
+    ids: Vec<u32>,
+    /// Morton key of cell coordinates → cell number.
+    lookup: std::collections::HashMap<u64, u32, std::hash::BuildHasherDefault<CellHasher>>,
+}
+
+fn morton3(c: [u32; 3]) -> u64 {
+    part1by2(c[0] as u64) | (part1by2(c[1] as u64) << 1) | (part1by2(c[2] as u64) << 2)
+}
+
+impl Grid {
+    /// `None` when `cell` is not positive or the grid would need more than
+    /// 2^20 cells along an axis.
+    fn new(unique: &[[f64; 3]], lo: [f64; 3], hi: [f64; 3], cell: f64) -> Option<Grid> {
+        if !(cell > 0.0 && cell.is_finite()) {
+            return None;
+        }
+        let too_many = |k: usize| {
+            let c = (hi[k] - lo[k]) / cell;
+            c.is_nan() || c >= (1u64 << 20) as f64
+        };
+        if (0..3).any(too_many) {
+            return None;
+        }
+        let coord = |p: &[f64; 3]| -> [u32; 3] {
+            std::array::from_fn(|k| ((p[k] - lo[k]) / cell).floor().max(0.0) as u32 + 1)
+        };
+        let mut keyed: Vec<(u64, u32)> = unique
+            .par_iter()
+            .enumerate()
+            .map(|(u, p)| (morton3(coord(p)), u as u32))
+            .collect();
+        keyed.par_sort_unstable();
+        let mut coords = Vec::new();
+        let mut start = Vec::new();
+        let mut lookup = std::collections::HashMap::default();
+        for (j, &(key, u)) in keyed.iter().enumerate() {
+            if j == 0 || keyed[j - 1].0 != key {
+                lookup.insert(key, coords.len() as u32);
+                coords.push(coord(&unique[u as usize]));
+                start.push(j as u32);
+            }
+        }
+        start.push(keyed.len() as u32);
+        let ids = keyed.into_iter().map(|(_, u)| u).collect();
+        Some(Grid {
+            cell,
+            coords,
+            start,
+            ids,
+            lookup,
+        })
+    }
+
+    fn cells(&self) -> usize {
+        self.coords.len()
+    }
+
+    fn members(&self, c: usize) -> &[u32] {
+        &self.ids[self.start[c] as usize..self.start[c + 1] as usize]
+    }
+
+    /// Cell numbers of the (up to 27) occupied cells of `c`'s block.
+    fn for_each_block_cell(&self, c: usize, mut f: impl FnMut(usize)) {
+        let [x, y, z] = self.coords[c];
+        for dz in 0..3 {
+            for dy in 0..3 {
+                for dx in 0..3 {
+                    let key = morton3([x + dx - 1, y + dy - 1, z + dz - 1]);
+                    if let Some(&cc) = self.lookup.get(&key) {
+                        f(cc as usize);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Every location (id and position) of `c`'s block, into `out`.
+    fn block(&self, c: usize, unique: &[[f64; 3]], out: &mut Vec<(u32, [f64; 3])>) {
+        out.clear();
+        self.for_each_block_cell(c, |cc| {
+            out.extend(self.members(cc).iter().map(|&u| (u, unique[u as usize])));
+        });
+    }
+
+    /// Mean block size seen by a location, estimated on about 500 cells.
+    fn mean_candidates(&self) -> f64 {
+        let step = (self.cells() / 500).max(1);
+        let (mut num, mut den) = (0.0, 0.0);
+        for c in (0..self.cells()).step_by(step) {
+            let mut b = 0usize;
+            self.for_each_block_cell(c, |cc| b += self.members(cc).len());
+            let m = self.members(c).len() as f64;
+            num += m * b as f64;
+            den += m;
+        }
+        if den > 0.0 {
+            num / den
+        } else {
+            0.0
+        }
+    }
+
+    /// Consecutive cell ranges holding about `per_task` locations each.
+    fn task_ranges(&self, per_task: usize) -> Vec<(usize, usize)> {
+        let mut out = Vec::new();
+        let mut c0 = 0;
+        for c in 0..self.cells() {
+            if (self.start[c + 1] - self.start[c0]) as usize >= per_task {
+                out.push((c0, c + 1));
+                c0 = c + 1;
+            }
+        }
+        if c0 < self.cells() {
+            out.push((c0, self.cells()));
+        }
+        out
     }
 }
 
@@ -1020,8 +1379,14 @@ mod tests {
 
     #[test]
     fn batch_helpers_match_single_queries() {
-        for (name, pts) in clouds() {
-            let idx = SpatialIndex::new(&pts);
+        for ((name, pts), grid) in clouds()
+            .into_iter()
+            .flat_map(|c| [(c.clone(), false), (c, true)])
+        {
+            let mut idx = SpatialIndex::new(&pts);
+            if grid {
+                idx.grid_min = 0;
+            }
             let k = 8;
             let table = idx.knn_all(k);
             assert_eq!(table.len(), pts.len());
@@ -1045,6 +1410,17 @@ mod tests {
                 let within = b.iter().filter(|n| n.distance <= 0.05).count();
                 assert_eq!(counts[i], within, "{name} radius_count_all({i})");
                 assert_eq!(radius_lists[i], within);
+            }
+            for k in [1, 30] {
+                let table = idx.knn_all(k);
+                for (i, p) in pts.iter().enumerate().step_by(3) {
+                    if indexable(p) {
+                        let mut b = brute(&pts, p);
+                        b.retain(|n| n.index != i);
+                        let want = &b[..k.min(b.len())];
+                        assert_same_knn(table.get(i), want, &format!("{name} k={k} ({i})"));
+                    }
+                }
             }
         }
     }
@@ -1114,8 +1490,14 @@ mod tests {
     #[test]
     fn components_match_brute_force() {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
-        for (name, pts) in clouds() {
-            let idx = SpatialIndex::new(&pts);
+        for ((name, pts), grid) in clouds()
+            .into_iter()
+            .flat_map(|c| [(c.clone(), false), (c, true)])
+        {
+            let mut idx = SpatialIndex::new(&pts);
+            if grid {
+                idx.grid_min = 0;
+            }
             let r = 0.06;
             let mask: Vec<bool> = (0..pts.len()).map(|_| rng.random_bool(0.7)).collect();
             for m in [None, Some(&mask[..])] {
@@ -1210,8 +1592,11 @@ mod tests {
         }
 
         #[test]
-        fn prop_knn_all_excludes_self(pts in arb_cloud(), k in 1usize..10) {
-            let idx = SpatialIndex::new(&pts);
+        fn prop_knn_all_excludes_self(pts in arb_cloud(), k in 1usize..10, grid in any::<bool>()) {
+            let mut idx = SpatialIndex::new(&pts);
+            if grid {
+                idx.grid_min = 0;
+            }
             let t = idx.knn_all(k);
             for i in 0..pts.len() {
                 let row = t.get(i);
