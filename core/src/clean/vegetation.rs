@@ -1,0 +1,383 @@
+//! Colour-based vegetation mask: excess green minus excess red.
+//!
+//! On chromatic coordinates `r = R/(R+G+B)`, `g`, `b`, Meyer & Neto (2008)
+//! define `ExG = 2g − r − b`, `ExR = 1.4r − g` and classify vegetation by
+//! `ExG − ExR = 3g − 2.4r − b > 0`. Here the threshold is chosen
+//! automatically by Otsu's method on the histogram of `ExG − ExR`, and the
+//! mask is only declared *usable* when the histogram is clearly bimodal
+//! with one class on each side of Meyer & Neto's zero (soil/pot vs. plant).
+//! Otherwise (a single mode, an already all-vegetation cloud, or a
+//! non-green plant) the mask is reported as unusable and the pipeline keeps
+//! every point.
+
+use super::StepReport;
+use crate::error::{Error, Result};
+
+/// `ExG − ExR` of an RGB colour (channels in `[0, 1]`), in `[-2.4, 3]`.
+/// Black (all channels ≈ 0) is treated as grey.
+pub fn excess_green_minus_red(rgb: [f32; 3]) -> f32 {
+    let s = rgb[0] + rgb[1] + rgb[2];
+    if !s.is_finite() || s <= 1e-6 {
+        // grey: 3/3 − 2.4/3 − 1/3
+        return -0.4 / 3.0;
+    }
+    let (r, g, b) = (rgb[0] / s, rgb[1] / s, rgb[2] / s);
+    3.0 * g - 2.4 * r - b
+}
+
+/// When the pipeline applies the vegetation mask.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum VegetationMode {
+    /// Only when a ground plane was found, and only in the *pot zone*
+    /// (from the ground up to where vegetation takes over), so brownish
+    /// plant parts higher up are never removed. The default.
+    #[default]
+    Auto,
+    /// Everywhere, whenever the mask is usable.
+    Always,
+    /// Never.
+    Never,
+}
+
+/// Options of the vegetation mask.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct VegetationOptions {
+    /// When to apply it (see [`VegetationMode`]).
+    pub mode: VegetationMode,
+    /// A fixed `ExG − ExR` threshold instead of Otsu's (points above are
+    /// vegetation); must be in `[-2.4, 3]`. Default `None`.
+    pub threshold: Option<f32>,
+    /// Smallest Otsu effectiveness `η = σ²_between / σ²_total` in `(0, 1)`
+    /// for the histogram to count as bimodal (a single Gaussian gives
+    /// 0.64). Default 0.75.
+    pub min_effectiveness: f64,
+    /// Smallest fraction of points in each class. Default 0.01.
+    pub min_class_fraction: f64,
+}
+
+impl Default for VegetationOptions {
+    fn default() -> Self {
+        VegetationOptions {
+            mode: VegetationMode::Auto,
+            threshold: None,
+            min_effectiveness: 0.75,
+            min_class_fraction: 0.01,
+        }
+    }
+}
+
+impl VegetationOptions {
+    /// Checks the options.
+    pub fn validate(&self) -> Result<()> {
+        if let Some(t) = self.threshold {
+            if !(-2.4..=3.0).contains(&t) {
+                return Err(Error::option(
+                    "vegetation.threshold",
+                    format!("must be within [-2.4, 3], got {t}"),
+                ));
+            }
+        }
+        if !(self.min_effectiveness > 0.0 && self.min_effectiveness < 1.0) {
+            return Err(Error::option(
+                "vegetation.min_effectiveness",
+                format!("must be in (0, 1), got {}", self.min_effectiveness),
+            ));
+        }
+        if !(0.0..0.5).contains(&self.min_class_fraction) {
+            return Err(Error::option(
+                "vegetation.min_class_fraction",
+                format!("must be in [0, 0.5), got {}", self.min_class_fraction),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Result of [`vegetation_mask`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct VegetationMask {
+    /// `ExG − ExR` above the threshold, per point.
+    pub is_vegetation: Vec<bool>,
+    /// Threshold used.
+    pub threshold: f32,
+    /// Otsu effectiveness of the threshold (1 = perfectly separated).
+    pub effectiveness: f64,
+    /// Fraction of points classified as vegetation.
+    pub vegetation_fraction: f64,
+    /// Whether the mask separates vegetation from non-vegetation reliably
+    /// enough to remove points; see `report.notes` for why not.
+    pub usable: bool,
+    /// Parameters and decision.
+    pub report: StepReport,
+}
+
+/// Otsu's threshold of `values` (256 bins over their range) and its
+/// effectiveness; `None` when all values are equal.
+pub fn otsu(values: &[f32]) -> Option<(f32, f64)> {
+    let (lo, hi) = values
+        .iter()
+        .filter(|v| v.is_finite())
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    if hi.is_nan() || lo.is_nan() || hi <= lo {
+        return None;
+    }
+    const BINS: usize = 256;
+    let w = (hi - lo) as f64 / BINS as f64;
+    let mut hist = [0u64; BINS];
+    for &v in values.iter().filter(|v| v.is_finite()) {
+        let b = (((v - lo) as f64 / w) as usize).min(BINS - 1);
+        hist[b] += 1;
+    }
+    let n: u64 = hist.iter().sum();
+    let centre = |b: usize| lo as f64 + (b as f64 + 0.5) * w;
+    let total_mean = (0..BINS).map(|b| hist[b] as f64 * centre(b)).sum::<f64>() / n as f64;
+    let total_var = (0..BINS)
+        .map(|b| hist[b] as f64 * (centre(b) - total_mean).powi(2))
+        .sum::<f64>()
+        / n as f64;
+    let (mut best, mut best_t) = (-1.0, 0usize);
+    let (mut w0, mut s0) = (0.0f64, 0.0f64);
+    for (t, &h) in hist.iter().enumerate().take(BINS - 1) {
+        w0 += h as f64;
+        s0 += h as f64 * centre(t);
+        let w1 = n as f64 - w0;
+        if w0 == 0.0 || w1 == 0.0 {
+            continue;
+        }
+        let m0 = s0 / w0;
+        let m1 = (total_mean * n as f64 - s0) / w1;
+        let between = w0 * w1 * (m0 - m1).powi(2) / (n as f64 * n as f64);
+        if between > best {
+            best = between;
+            best_t = t;
+        }
+    }
+    let thr = lo as f64 + (best_t + 1) as f64 * w;
+    let eff = if total_var > 0.0 {
+        (best / total_var).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    Some((thr as f32, eff))
+}
+
+/// Classifies colours into vegetation / non-vegetation and decides whether
+/// the split is trustworthy (see the [module docs](self)).
+pub fn vegetation_mask(colors: &[[f32; 3]], opts: &VegetationOptions) -> Result<VegetationMask> {
+    opts.validate()?;
+    let mut report = StepReport::new("vegetation", colors.len());
+    let exgr: Vec<f32> = colors.iter().map(|&c| excess_green_minus_red(c)).collect();
+    let (threshold, effectiveness, fixed) = match opts.threshold {
+        Some(t) => (t, f64::NAN, true),
+        None => match otsu(&exgr) {
+            Some((t, e)) => (t, e, false),
+            None => (0.0, 0.0, false),
+        },
+    };
+    let is_vegetation: Vec<bool> = exgr.iter().map(|&v| v > threshold).collect();
+    let nv = is_vegetation.iter().filter(|&&v| v).count();
+    let n = colors.len().max(1) as f64;
+    let vegetation_fraction = nv as f64 / n;
+    let class_mean = |veg: bool| {
+        let (s, c) = exgr
+            .iter()
+            .zip(&is_vegetation)
+            .filter(|(_, &v)| v == veg)
+            .fold((0.0f64, 0usize), |(s, c), (&x, _)| (s + x as f64, c + 1));
+        if c > 0 {
+            s / c as f64
+        } else {
+            f64::NAN
+        }
+    };
+    let (m_low, m_high) = (class_mean(false), class_mean(true));
+    report.param("threshold", threshold as f64);
+    if !fixed {
+        report.param("otsu_effectiveness", effectiveness);
+    }
+    report.param("vegetation_fraction", vegetation_fraction);
+    report.param(
+        "mean_exg_exr_vegetation",
+        if m_high.is_nan() { 0.0 } else { m_high },
+    );
+    report.param(
+        "mean_exg_exr_other",
+        if m_low.is_nan() { 0.0 } else { m_low },
+    );
+    let minf = opts.min_class_fraction;
+    let usable = if colors.is_empty() {
+        report.note("no points");
+        false
+    } else if vegetation_fraction > 1.0 - minf.max(1e-9) || vegetation_fraction == 1.0 {
+        report.note(format!(
+            "already all vegetation ({:.1} % above the threshold): nothing to remove by colour",
+            100.0 * vegetation_fraction
+        ));
+        false
+    } else if vegetation_fraction < minf || nv == 0 {
+        report.note(format!(
+            "almost no vegetation-coloured points ({:.2} %): colour not used (non-green plant?)",
+            100.0 * vegetation_fraction
+        ));
+        false
+    } else if fixed {
+        report.note(format!("fixed threshold ExG-ExR > {threshold}"));
+        true
+    } else if effectiveness < opts.min_effectiveness {
+        report.note(format!(
+            "colour histogram not bimodal (Otsu effectiveness {effectiveness:.3} < {}): colour not used",
+            opts.min_effectiveness
+        ));
+        false
+    } else if !(m_low < 0.0 && m_high > 0.0) {
+        report.note(format!(
+            "the two colour classes (mean ExG-ExR {m_low:.3} and {m_high:.3}) are not \
+             non-vegetation vs vegetation: colour not used"
+        ));
+        false
+    } else {
+        report.note(format!(
+            "bimodal colours: Otsu threshold ExG-ExR > {threshold:.3} (effectiveness {effectiveness:.3})"
+        ));
+        true
+    };
+    Ok(VegetationMask {
+        is_vegetation,
+        threshold,
+        effectiveness,
+        vegetation_fraction,
+        usable,
+        report,
+    })
+}
+
+/// Top of the *pot zone*: walking up from the ground in slabs of
+/// `slab` thickness, the zone continues while slabs hold a substantial share
+/// of non-vegetation points (≥ 20 %, allowing gaps of two slabs), and never
+/// goes above half of the plant height. `heights` are heights above the
+/// ground of the points, `is_vegetation` their colour class.
+pub fn pot_zone_top(heights: &[f64], is_vegetation: &[bool], slab: f64) -> f64 {
+    let hmax = heights
+        .iter()
+        .copied()
+        .filter(|h| h.is_finite())
+        .fold(0.0f64, f64::max);
+    if slab.is_nan() || slab <= 0.0 || hmax <= 0.0 {
+        return 0.0;
+    }
+    let cap = 0.5 * hmax;
+    let nslab = ((cap / slab).ceil() as usize).clamp(1, 10_000);
+    let mut total = vec![0usize; nslab];
+    let mut other = vec![0usize; nslab];
+    for (h, &v) in heights.iter().zip(is_vegetation) {
+        if !(h.is_finite() && *h >= 0.0) {
+            continue;
+        }
+        let s = (h / slab) as usize;
+        if s < nslab {
+            total[s] += 1;
+            if !v {
+                other[s] += 1;
+            }
+        }
+    }
+    let mut top = 0.0;
+    let mut gap = 0;
+    // Empty slabs at the bottom (removed with the ground) do not count.
+    let first = total.iter().position(|&t| t > 0).unwrap_or(nslab);
+    for s in first..nslab {
+        let pot_like = other[s] >= 10 && other[s] * 5 >= total[s];
+        if pot_like {
+            top = (s + 1) as f64 * slab;
+            gap = 0;
+        } else {
+            gap += 1;
+            if gap > 2 {
+                break;
+            }
+        }
+    }
+    top.min(cap)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn jitter(rng: &mut rand_chacha::ChaCha8Rng, c: [f32; 3], a: f32) -> [f32; 3] {
+        c.map(|x| (x + rng.random_range(-a..a)).clamp(0.0, 1.0))
+    }
+
+    #[test]
+    fn exg_exr_signs() {
+        assert!(excess_green_minus_red([0.2, 0.5, 0.15]) > 0.0);
+        assert!(
+            excess_green_minus_red([0.5, 0.6, 0.2]) > 0.0,
+            "yellow-green"
+        );
+        assert!(excess_green_minus_red([0.45, 0.33, 0.2]) < 0.0, "brown");
+        assert!(
+            excess_green_minus_red([0.75, 0.4, 0.25]) < 0.0,
+            "terracotta"
+        );
+        assert!(excess_green_minus_red([0.5, 0.5, 0.5]) < 0.0, "grey");
+        let d = excess_green_minus_red([0.0, 0.0, 0.0]) - excess_green_minus_red([0.3, 0.3, 0.3]);
+        assert!(d.abs() < 1e-6);
+    }
+
+    #[test]
+    fn otsu_splits_bimodal_and_rejects_unimodal() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let mut colors: Vec<[f32; 3]> = (0..3000)
+            .map(|_| jitter(&mut rng, [0.45, 0.33, 0.2], 0.05))
+            .collect();
+        colors.extend((0..2000).map(|_| jitter(&mut rng, [0.25, 0.55, 0.18], 0.05)));
+        let m = vegetation_mask(&colors, &VegetationOptions::default()).unwrap();
+        assert!(m.usable, "{:?}", m.report);
+        assert!(m.is_vegetation[..3000].iter().all(|&v| !v));
+        assert!(m.is_vegetation[3000..].iter().all(|&v| v));
+        assert!(m.effectiveness > 0.9);
+        // All-green plant with shading: not usable.
+        let green: Vec<[f32; 3]> = (0..3000)
+            .map(|_| {
+                let s = rng.random_range(0.4..1.0);
+                jitter(&mut rng, [0.25 * s, 0.55 * s, 0.18 * s], 0.03)
+            })
+            .collect();
+        let m = vegetation_mask(&green, &VegetationOptions::default()).unwrap();
+        assert!(!m.usable, "{:?}", m.report);
+        // Identical colours: no threshold, not usable, no panic.
+        let m = vegetation_mask(&[[0.1, 0.2, 0.3]; 10], &VegetationOptions::default()).unwrap();
+        assert!(!m.usable);
+        let m = vegetation_mask(&[], &VegetationOptions::default()).unwrap();
+        assert!(!m.usable);
+        let bad = VegetationOptions {
+            threshold: Some(9.0),
+            ..Default::default()
+        };
+        assert!(vegetation_mask(&green, &bad).is_err());
+    }
+
+    #[test]
+    fn pot_zone_is_found() {
+        // Pot (non-veg) from 0 to 0.12, stem + leaves (veg) above, up to 0.5.
+        let mut h = Vec::new();
+        let mut v = Vec::new();
+        for i in 0..1200 {
+            h.push(i as f64 * 0.0001);
+            v.push(i % 40 == 0); // a little stem inside the pot
+        }
+        for i in 0..4000 {
+            h.push(0.12 + i as f64 * 0.0001);
+            v.push(true);
+        }
+        let top = pot_zone_top(&h, &v, 0.01);
+        assert!((0.115..=0.135).contains(&top), "{top}");
+        // No pot: zone is empty.
+        let top = pot_zone_top(&h[1200..], &v[1200..], 0.01);
+        assert_eq!(top, 0.0);
+    }
+}
