@@ -293,7 +293,11 @@ fn read_bytes(path: &Path) -> Result<Vec<u8>> {
 pub fn read_cloud(path: &Path, opts: &ReadOptions) -> Result<(PointCloud, ReadReport)> {
     let bytes = read_bytes(path)?;
     let result = match Format::detect(path, &bytes)? {
-        Format::Ply => ply::parse(&bytes, path, opts, false).map(|(m, r)| (m.vertices, r)),
+        Format::Ply => ply::parse(&bytes, path, opts, false).map(|(m, mut r)| {
+            // Faces stored before the vertex element were decoded; drop them.
+            r.triangles = 0;
+            (m.vertices, r)
+        }),
         Format::Pcd => pcd::parse(&bytes, path, opts),
         Format::Xyz => xyz::parse(&bytes, path, opts),
     };

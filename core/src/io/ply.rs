@@ -141,6 +141,13 @@ fn parse_header(bytes: &[u8], path: &Path, max_elements: u64) -> Result<ParsedHe
     let mut elements: Vec<ElementDef> = Vec::new();
     loop {
         let Some(len) = bytes[pos..].iter().position(|&b| b == b'\n') else {
+            // `end_header` as the very last bytes: a valid file with an
+            // empty body.
+            if bytes[pos..].trim_ascii() == b"end_header" {
+                pos = bytes.len();
+                line_no += 1;
+                break;
+            }
             return Err(Error::format(
                 path,
                 FormatProblem::Truncated,

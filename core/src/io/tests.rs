@@ -479,6 +479,14 @@ fn ply_int_colours_of_other_types_stay_properties() {
 }
 
 #[test]
+fn ply_header_without_final_newline_and_zero_points() {
+    let src = b"ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header";
+    let (m, r) = ply::parse_ply_bytes(src, &opts()).unwrap();
+    assert!(m.vertices.is_empty());
+    assert_eq!(r.points_in_file, 0);
+}
+
+#[test]
 fn ply_trailing_binary_bytes_warn() {
     let mut b = bin_ply(
         false,
