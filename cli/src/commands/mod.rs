@@ -1,0 +1,84 @@
+//! One module per subcommand, plus the helpers they share.
+
+pub mod clean;
+pub mod demo;
+pub mod info;
+pub mod synth;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use plantscan_core::io::{self, ReadOptions, ReadReport};
+use plantscan_core::{Error, PointCloud};
+
+use crate::exit::CliError;
+
+/// Reads a cloud, mapping "cannot open/read" to the input exit code and
+/// printing the reader's warnings (dropped NaN points, skipped elements).
+pub fn read_input(path: &Path, quiet: bool) -> Result<(PointCloud, ReadReport)> {
+    match io::read_cloud(path, &ReadOptions::default()) {
+        Ok((cloud, report)) => {
+            if !quiet {
+                for w in &report.warnings {
+                    log::warn!("{}: {w}", path.display());
+                }
+            }
+            Ok((cloud, report))
+        }
+        Err(Error::Io { path, source }) => {
+            Err(CliError::Input(format!("cannot read {}: {source}", path.display())).into())
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// Parses `X,Y,Z` into a unit vector.
+pub fn parse_vec3(s: &str) -> std::result::Result<[f64; 3], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(format!(
+            "expected three comma-separated numbers like 0,0,1, got `{s}`"
+        ));
+    }
+    let mut v = [0.0; 3];
+    for (i, p) in parts.iter().enumerate() {
+        v[i] = p
+            .parse::<f64>()
+            .map_err(|_| format!("`{p}` is not a number"))?;
+        if !v[i].is_finite() {
+            return Err(format!("`{p}` is not finite"));
+        }
+    }
+    if v.iter().map(|x| x * x).sum::<f64>() == 0.0 {
+        return Err("the vector must not be zero".into());
+    }
+    Ok(v)
+}
+
+/// Parses a number in `[0, 1]`.
+pub fn parse_unit_interval(s: &str) -> std::result::Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    if (0.0..=1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("must be between 0 and 1, got {v}"))
+    }
+}
+
+/// The default output beside `input`: `DIR/STEM.SUFFIX.ply`.
+pub fn beside(input: &Path, suffix: &str) -> PathBuf {
+    let stem = input
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "cloud".into());
+    input.with_file_name(format!("{stem}.{suffix}.ply"))
+}
+
+/// Prints a JSON value on stdout.
+pub fn print_json(v: &serde_json::Value) -> Result<()> {
+    println!("{}", serde_json::to_string_pretty(v)?);
+    Ok(())
+}
