@@ -1,4 +1,4 @@
 //! plantscan integration tests: one binary, one module per area.
-mod synth;
 mod clean;
 mod io;
+mod synth;

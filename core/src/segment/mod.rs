@@ -108,6 +108,9 @@ mod tests {
                 assert!(d > 0.2, "leaves {} and {} look alike", i + 1, i + 2);
             }
         }
-        assert_ne!(organ_leaf_color(ORGAN_STEM, 0), organ_leaf_color(ORGAN_NONE, 0));
+        assert_ne!(
+            organ_leaf_color(ORGAN_STEM, 0),
+            organ_leaf_color(ORGAN_NONE, 0)
+        );
     }
 }
