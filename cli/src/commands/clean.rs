@@ -68,9 +68,11 @@ fn parse_mode(s: &str) -> std::result::Result<VegetationMode, String> {
 
 /// The cleaning options the arguments describe.
 pub fn options(a: &Args) -> CleanOptions {
-    let mut o = CleanOptions::default();
-    o.up = a.up.map(|u| Vector3::new(u[0], u[1], u[2]));
-    o.voxel = a.voxel.map(|size| VoxelOptions { size });
+    let mut o = CleanOptions {
+        up: a.up.map(|u| Vector3::new(u[0], u[1], u[2])),
+        voxel: a.voxel.map(|size| VoxelOptions { size }),
+        ..CleanOptions::default()
+    };
     if a.no_ground {
         o.ground = None;
     }
