@@ -1,4 +1,5 @@
 //! plantscan integration tests: one binary, one module per area.
 mod clean;
 mod io;
+mod segment_baselines;
 mod synth;
