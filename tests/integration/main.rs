@@ -1,5 +1,6 @@
 //! plantscan integration tests: one binary, one module per area.
 mod clean;
 mod io;
+mod segment_auto;
 mod segment_baselines;
 mod synth;

@@ -1,1 +1,657 @@
-//! See the [module docs](super).
+//! Automatic stem/leaf segmentation without per-plant parameters.
+//!
+//! Stages (see `docs/segmentation.md` for the design and measurements):
+//!
+//! 1. **Working set**: a voxel subsample of at most
+//!    [`AutoOptions::max_working_points`] points (voxel centroids); every
+//!    input point takes its voxel's labels at the end.
+//! 2. **Surface graph**: k-nearest-neighbour graph, long edges removed,
+//!    edges between two stacked sheets (both ends planar, edge along both
+//!    normals) pruned; every further connected component is bridged to the
+//!    largest by its shortest link.
+//! 3. **Up axis and base**: [`AutoOptions::up`] or the shape-based estimate
+//!    of [`crate::clean::estimate_up_from_shape`]; the base is the lowest
+//!    point nearest the plant's lateral centre, grown to the connected
+//!    bottom slab (the stem's cut end).
+//! 4. **Geodesics**: Dijkstra from the base over the graph.
+//! 5. **Level-set skeleton**: geodesic bins of `bin_width × spacing`; in
+//!    every bin the points of each branch are split into connected
+//!    components; a branch that falls apart starts child branches. Labels
+//!    follow the shortest-path tree, so touching leaves stay apart.
+//! 6. **Simplification**: short or tiny tip branches are absorbed, chains
+//!    merged, sibling tips that touch again further out (the two sides of a
+//!    hole) merged.
+//! 7. **Stem and leaves**: the stem is the chain from the base that carries
+//!    the most tips (ties: the most upward); every branch leaving it is one
+//!    leaf; a wide tail of the stem chain is the top leaf. The stem diameter
+//!    is estimated from the slices near the base; the thin leading part of a
+//!    leaf branch is its petiole (organ stem).
+//! 8. **Stipule and apex**: the blade's first slice centre, and the blade
+//!    point geodesically farthest from it.
+
+mod graph;
+mod skeleton;
+
+use std::collections::{BTreeMap, HashMap};
+use std::time::Instant;
+
+use nalgebra::{Point3, Vector3};
+
+use super::{LeafInfo, Segmentation, ORGAN_LEAF, ORGAN_NONE, ORGAN_STEM};
+use crate::cloud::PointCloud;
+use crate::error::{Error, Result};
+use graph::NONE;
+
+/// Options of [`segment`]. The defaults need no tuning per plant: every
+/// length is relative to the working set's point spacing.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct AutoOptions {
+    /// Up direction of the plant (any length); `None` = estimate from the
+    /// plant's shape.
+    pub up: Option<Vector3<f64>>,
+    /// Largest number of working points (voxel centroids). Default 60 000.
+    pub max_working_points: usize,
+    /// Neighbours per point in the surface graph. Default 10.
+    pub neighbors: usize,
+    /// Geodesic bin width, in multiples of the working spacing. Default 3.
+    pub bin_width: f64,
+    /// Shortest branch kept as a leaf candidate, in bins. Default 4.
+    pub min_branch_bins: f64,
+    /// Smallest branch kept, in working points. Default 25.
+    pub min_branch_points: usize,
+}
+
+impl Default for AutoOptions {
+    fn default() -> Self {
+        AutoOptions {
+            up: None,
+            max_working_points: 60_000,
+            neighbors: 10,
+            bin_width: 3.0,
+            min_branch_bins: 4.0,
+            min_branch_points: 25,
+        }
+    }
+}
+
+impl AutoOptions {
+    /// Checks every option.
+    pub fn validate(&self) -> Result<()> {
+        if let Some(u) = &self.up {
+            let n = u.norm();
+            if !(n.is_finite() && n > 0.0) {
+                return Err(Error::option("up", "must be a finite, non-zero vector"));
+            }
+        }
+        if !(1_000..=10_000_000).contains(&self.max_working_points) {
+            return Err(Error::option(
+                "max_working_points",
+                format!(
+                    "must be in 1000..=10000000, got {}",
+                    self.max_working_points
+                ),
+            ));
+        }
+        if !(4..=64).contains(&self.neighbors) {
+            return Err(Error::option(
+                "neighbors",
+                format!("must be in 4..=64, got {}", self.neighbors),
+            ));
+        }
+        if !(self.bin_width.is_finite() && (0.5..=50.0).contains(&self.bin_width)) {
+            return Err(Error::option(
+                "bin_width",
+                format!("must be in [0.5, 50] spacings, got {}", self.bin_width),
+            ));
+        }
+        if !(self.min_branch_bins.is_finite() && (0.0..=1000.0).contains(&self.min_branch_bins)) {
+            return Err(Error::option(
+                "min_branch_bins",
+                format!("must be in [0, 1000], got {}", self.min_branch_bins),
+            ));
+        }
+        if self.min_branch_points > 1_000_000 {
+            return Err(Error::option(
+                "min_branch_points",
+                format!("must be at most 1000000, got {}", self.min_branch_points),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Fewest distinct finite points [`segment`] works on.
+pub const MIN_POINTS: usize = 10;
+
+/// Segments a plant cloud (see the [module docs](self)).
+pub fn segment(cloud: &PointCloud, opts: &AutoOptions) -> Result<Segmentation> {
+    segment_points(&cloud.positions, opts)
+}
+
+/// Per-slice statistics of one branch in one bin.
+#[derive(Debug, Clone, Copy)]
+struct Slice {
+    bin: u32,
+    count: u32,
+    sum: Vector3<f64>,
+    sumsq: f64,
+}
+
+impl Slice {
+    fn centroid(&self) -> Vector3<f64> {
+        self.sum / self.count.max(1) as f64
+    }
+
+    /// Width across the branch: 2 × RMS radius, slab thickness removed.
+    fn width(&self, delta: f64) -> f64 {
+        let c = self.count.max(1) as f64;
+        let m = self.sum / c;
+        let var = self.sumsq / c - m.norm_squared() - delta * delta / 12.0;
+        2.0 * var.max(0.0).sqrt()
+    }
+}
+
+/// [`segment`] on bare positions.
+pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segmentation> {
+    opts.validate()?;
+    if points.is_empty() {
+        return Err(Error::InvalidInput(
+            "auto segmentation: the cloud is empty".into(),
+        ));
+    }
+    let mut timings = BTreeMap::new();
+    let mut parameters = BTreeMap::new();
+    let mut notes = Vec::new();
+    let mut clock = Instant::now();
+    let mut lap = |name: &str, timings: &mut BTreeMap<String, f64>| {
+        timings.insert(name.to_string(), clock.elapsed().as_secs_f64());
+        clock = Instant::now();
+    };
+
+    // 1. Working set.
+    let ws = graph::working_set(points, opts.max_working_points);
+    let m = ws.points.len();
+    if m < MIN_POINTS {
+        return Err(Error::InvalidInput(format!(
+            "auto segmentation needs at least {MIN_POINTS} distinct finite points, got {m}"
+        )));
+    }
+    let skipped = ws.of_input.iter().filter(|&&w| w == NONE).count();
+    if skipped > 0 {
+        notes.push(format!("{skipped} non-finite points ignored (organ 0)"));
+    }
+    let centre = ws.points.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / m as f64;
+    let wp: Vec<Point3<f64>> = ws.points.iter().map(|p| p - centre).collect();
+    parameters.insert("working_points".into(), m as f64);
+    parameters.insert("voxel".into(), ws.voxel);
+    lap("working_set", &mut timings);
+
+    // 3. Up axis (before the graph: needed only for the base).
+    let up = match opts.up {
+        Some(u) => {
+            notes.push("up axis given".into());
+            u.normalize()
+        }
+        None => match crate::clean::estimate_up_from_shape(&wp) {
+            Some(e) => {
+                notes.push(format!(
+                    "up axis estimated from the shape (confidence {:.2})",
+                    e.confidence
+                ));
+                e.up
+            }
+            None => {
+                return Err(Error::InvalidInput(
+                    "auto segmentation: the points span no volume; cannot estimate the up axis"
+                        .into(),
+                ))
+            }
+        },
+    };
+    parameters.insert("up_x".into(), up.x);
+    parameters.insert("up_y".into(), up.y);
+    parameters.insert("up_z".into(), up.z);
+    lap("up", &mut timings);
+
+    // 2. Surface graph.
+    let kg = graph::knn_graph(&wp, opts.neighbors);
+    let spacing = kg.spacing;
+    if !(spacing.is_finite() && spacing > 0.0) {
+        return Err(Error::InvalidInput(
+            "auto segmentation: degenerate point spacing".into(),
+        ));
+    }
+    let (g_graph, bridges) = graph::bridge_components(&wp, kg.graph);
+    parameters.insert("spacing".into(), spacing);
+    parameters.insert("bridges".into(), bridges as f64);
+    if bridges > 0 {
+        notes.push(format!(
+            "{bridges} separate pieces linked to the plant by their nearest point"
+        ));
+    }
+    lap("graph", &mut timings);
+
+    // Base: lowest point near the lateral centre, grown over the bottom slab.
+    let h: Vec<f64> = wp.iter().map(|p| p.coords.dot(&up)).collect();
+    let (hmin, hmax) = h
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    let ext = hmax - hmin;
+    if ext.is_nan() || ext <= 0.0 {
+        return Err(Error::InvalidInput(
+            "auto segmentation: the cloud has no extent along the up axis".into(),
+        ));
+    }
+    let lat = |p: &Point3<f64>| p.coords - up * p.coords.dot(&up);
+    let low: Vec<usize> = {
+        let mut s: Vec<f64> = h.clone();
+        let k = m / 10;
+        let t = *s.select_nth_unstable_by(k, f64::total_cmp).1;
+        (0..m).filter(|&i| h[i] <= t).collect()
+    };
+    let low_c = low.iter().fold(Vector3::zeros(), |a, &i| a + lat(&wp[i])) / low.len() as f64;
+    let root = (0..m)
+        .filter(|&i| h[i] <= hmin + 0.02 * ext)
+        .min_by(|&a, &b| {
+            (lat(&wp[a]) - low_c)
+                .norm()
+                .total_cmp(&(lat(&wp[b]) - low_c).norm())
+        })
+        .unwrap_or(0);
+    let slab = h[root] + 2.0 * spacing;
+    let sources: Vec<u32> = {
+        let (d, _) = graph::dijkstra(&g_graph, &[root as u32], Some(&|v| h[v] <= slab));
+        (0..m as u32)
+            .filter(|&i| d[i as usize].is_finite())
+            .collect()
+    };
+    parameters.insert("base_points".into(), sources.len() as f64);
+
+    // 4. Geodesics.
+    let (g, pred) = graph::dijkstra(&g_graph, &sources, None);
+    lap("geodesic", &mut timings);
+
+    // 5. Skeleton.
+    let delta = opts.bin_width * spacing;
+    let sk = skeleton::build(&wp, &g_graph, &g, &pred, delta);
+    parameters.insert("bin_width".into(), delta);
+    parameters.insert("raw_branches".into(), sk.parent.len() as f64);
+
+    // Stem diameter from the slices near the base: the biggest node of bins 1..=8.
+    let stem_d = {
+        let mut best: HashMap<u32, &skeleton::Node> = HashMap::new();
+        for nd in &sk.nodes {
+            if (1..=8).contains(&nd.bin) {
+                let e = best.entry(nd.bin).or_insert(nd);
+                if nd.count > e.count {
+                    *e = nd;
+                }
+            }
+        }
+        let mut w: Vec<f64> = best
+            .values()
+            .map(|nd| {
+                Slice {
+                    bin: nd.bin,
+                    count: nd.count,
+                    sum: nd.sum,
+                    sumsq: nd.sumsq,
+                }
+                .width(delta)
+            })
+            .collect();
+        w.sort_by(f64::total_cmp);
+        if w.is_empty() {
+            delta
+        } else {
+            w[w.len() / 2].max(spacing)
+        }
+    };
+    parameters.insert("stem_diameter".into(), stem_d);
+
+    // 6. Simplification.
+    let l_min = opts.min_branch_bins * delta;
+    let tree = skeleton::simplify(&sk, l_min, opts.min_branch_points as u32);
+    parameters.insert("branches".into(), tree.alive.len() as f64);
+    lap("skeleton", &mut timings);
+
+    // Slices per alive branch.
+    let mut slices: HashMap<u32, Vec<Slice>> = HashMap::new();
+    {
+        let mut acc: HashMap<(u32, u32), Slice> = HashMap::new();
+        for nd in &sk.nodes {
+            let r = tree.rep[nd.seg as usize];
+            let e = acc.entry((r, nd.bin)).or_insert(Slice {
+                bin: nd.bin,
+                count: 0,
+                sum: Vector3::zeros(),
+                sumsq: 0.0,
+            });
+            e.count += nd.count;
+            e.sum += nd.sum;
+            e.sumsq += nd.sumsq;
+        }
+        for ((r, _), s) in acc {
+            slices.entry(r).or_default().push(s);
+        }
+        for v in slices.values_mut() {
+            v.sort_by_key(|s| s.bin);
+        }
+    }
+    let empty: Vec<Slice> = Vec::new();
+    let slices_of = |s: u32| slices.get(&s).unwrap_or(&empty);
+
+    // 7. Stem: walk up from the base while the slices stay stem-like
+    // (width close to the running stem width, direction close to the
+    // running stem direction); at splits follow the child that continues
+    // the stem best.
+    let cos_max = 50f64.to_radians().cos();
+    let mut hist: Vec<(Vector3<f64>, f64)> = Vec::new();
+    let running = |hist: &[(Vector3<f64>, f64)]| -> (Vector3<f64>, f64) {
+        let k = hist.len();
+        let mut w: Vec<f64> = hist[k.saturating_sub(6)..].iter().map(|h| h.1).collect();
+        w.sort_by(f64::total_cmp);
+        let rw = w.get(w.len() / 2).copied().unwrap_or(stem_d).max(spacing);
+        let dir = if k >= 4 {
+            let d = hist[k - 1].0 - hist[k.saturating_sub(12)].0;
+            if d.norm() > 0.0 {
+                d.normalize()
+            } else {
+                up
+            }
+        } else {
+            up
+        };
+        (dir, rw)
+    };
+    let bad_slice = |hist: &[(Vector3<f64>, f64)], s: &Slice| -> bool {
+        if hist.len() < 4 {
+            return false;
+        }
+        let (dir, rw) = running(hist);
+        let k = hist.len();
+        let step = s.centroid() - hist[k.saturating_sub(3)].0;
+        let turn = step.norm() > 0.0 && step.normalize().dot(&dir) < cos_max;
+        s.width(delta) > 2.5 * rw || turn
+    };
+    // Significant tips per branch subtree (long tip branches only).
+    let cos_gate = 75f64.to_radians().cos();
+    let mut sig_tips = vec![0u32; tree.rep.len()];
+    for &sg in tree.alive.iter().rev() {
+        let su = sg as usize;
+        if tree.children[su].is_empty() && tree.sub_end[su] - tree.g_start[su] >= 2.0 * l_min {
+            sig_tips[su] += 1;
+        }
+        let p = tree.parent[su];
+        if p != NONE {
+            sig_tips[p as usize] += sig_tips[su];
+        }
+    }
+    let mut chain: Vec<u32> = Vec::new();
+    let mut cut: Option<(u32, u32)> = None; // (branch, first leaf bin)
+    let mut cur = tree.rep[0];
+    loop {
+        chain.push(cur);
+        let ss = slices_of(cur);
+        let mut j = 0;
+        while j < ss.len() {
+            let b0 = bad_slice(&hist, &ss[j]);
+            if b0 {
+                let persist = (j..(j + 3).min(ss.len())).all(|t| bad_slice(&hist, &ss[t]));
+                if persist && (j + 3 <= ss.len() || tree.children[cur as usize].is_empty()) {
+                    cut = Some((cur, ss[j].bin));
+                    break;
+                }
+            } else {
+                // Slices widened by a leaf base still attached are not used
+                // for the running width and direction.
+                let w = ss[j].width(delta);
+                if hist.len() < 4 || w <= 1.4 * running(&hist).1 {
+                    hist.push((ss[j].centroid(), w));
+                }
+            }
+            j += 1;
+        }
+        if cut.is_some() {
+            break;
+        }
+        let kids = &tree.children[cur as usize];
+        if kids.is_empty() {
+            break;
+        }
+        let (dir, rw) = running(&hist);
+        let anchor = if hist.is_empty() {
+            ss.last().map_or(Vector3::zeros(), |s| s.centroid())
+        } else {
+            hist[hist.len() - hist.len().min(6)].0
+        };
+        let score = |c: u32| -> Option<f64> {
+            // The child's subtree over its first three bins.
+            let b0 = slices_of(c).first()?.bin;
+            let mut agg: BTreeMap<u32, Slice> = BTreeMap::new();
+            let mut stack = vec![c];
+            while let Some(sg) = stack.pop() {
+                for sl in slices_of(sg) {
+                    if sl.bin < b0 + 3 {
+                        let e = agg.entry(sl.bin).or_insert(Slice {
+                            bin: sl.bin,
+                            count: 0,
+                            sum: Vector3::zeros(),
+                            sumsq: 0.0,
+                        });
+                        e.count += sl.count;
+                        e.sum += sl.sum;
+                        e.sumsq += sl.sumsq;
+                    }
+                }
+                if slices_of(sg).first().is_some_and(|sl| sl.bin < b0 + 3) {
+                    stack.extend(tree.children[sg as usize].iter().copied());
+                }
+            }
+            let mut sum = Vector3::zeros();
+            let mut cnt = 0u32;
+            let mut w: Vec<f64> = Vec::new();
+            for s in agg.values() {
+                sum += s.sum;
+                cnt += s.count;
+                w.push(s.width(delta));
+            }
+            w.sort_by(f64::total_cmp);
+            let wc = w[w.len() / 2].max(spacing);
+            let d = sum / cnt.max(1) as f64 - anchor;
+            let cosd = if d.norm() > 0.0 {
+                d.normalize().dot(&dir)
+            } else {
+                1.0
+            };
+            let ratio = wc / rw;
+            if cosd < cos_gate || !(0.2..=4.0).contains(&ratio) {
+                return None;
+            }
+            Some(sig_tips[c as usize] as f64 + 2.0 * cosd - 0.5 * ratio.ln().abs())
+        };
+        let best = kids
+            .iter()
+            .filter_map(|&k| score(k).map(|s| (s, k)))
+            .max_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
+        match best {
+            Some((_, k)) => cur = k,
+            None => break,
+        }
+    }
+    let in_chain: std::collections::HashSet<u32> = chain.iter().copied().collect();
+    let last = *chain.last().expect("chain is never empty");
+
+    // Leaf subtrees: children of chain branches outside the chain (all
+    // children of the last one), plus the part of the last branch past a cut.
+    let mut leaf_roots: Vec<u32> = Vec::new();
+    for &c in &chain {
+        for &k in &tree.children[c as usize] {
+            if !in_chain.contains(&k) {
+                leaf_roots.push(k);
+            }
+        }
+    }
+    let mut top_leaf_bin: Option<u32> = None;
+    if let Some((c, b)) = cut {
+        let ls = slices_of(c);
+        let len = ls
+            .last()
+            .map_or(0.0, |s| (s.bin.saturating_sub(b) + 1) as f64 * delta);
+        let sub_len = tree.sub_end[c as usize] - b as f64 * delta;
+        if len.max(sub_len) >= l_min {
+            top_leaf_bin = Some(b);
+        }
+    }
+    leaf_roots.sort_by(|&a, &b| {
+        tree.g_start[a as usize]
+            .total_cmp(&tree.g_start[b as usize])
+            .then(a.cmp(&b))
+    });
+    // The cut remainder and everything beyond it is one more leaf.
+    let top_index = leaf_roots.len() as u32;
+    let mut leaf_of_branch: HashMap<u32, u32> = HashMap::new();
+    for (li, &r) in leaf_roots.iter().enumerate() {
+        let mut stack = vec![r];
+        while let Some(s) = stack.pop() {
+            leaf_of_branch.insert(s, li as u32);
+            stack.extend(tree.children[s as usize].iter().copied());
+        }
+    }
+    let n_leaves = leaf_roots.len() + usize::from(top_leaf_bin.is_some());
+    // Petiole: the leading thin slices of each leaf's first branch.
+    let mut petiole_end: HashMap<u32, u32> = HashMap::new();
+    for &r in &leaf_roots {
+        let ls = slices_of(r);
+        let widths: Vec<f64> = ls.iter().map(|s| s.width(delta)).collect();
+        let wmax = widths.iter().copied().fold(0.0, f64::max);
+        let thr = (0.8 * stem_d).min(0.35 * wmax);
+        let mut end = None;
+        for (j, &w) in widths.iter().enumerate() {
+            if w > thr {
+                break;
+            }
+            end = Some(ls[j].bin);
+        }
+        if let Some(e) = end {
+            petiole_end.insert(r, e);
+        }
+    }
+    let bin_of = |i: usize| (g[i] / delta) as u32;
+    let mut w_organ = vec![ORGAN_NONE; m];
+    let mut w_leaf = vec![0u32; m];
+    for i in 0..m {
+        let s = sk.seg_of[i];
+        if s == NONE {
+            continue;
+        }
+        let r = tree.rep[s as usize];
+        if in_chain.contains(&r) {
+            if r == last && top_leaf_bin.is_some_and(|b| bin_of(i) >= b) {
+                w_organ[i] = ORGAN_LEAF;
+                w_leaf[i] = top_index + 1;
+            } else {
+                w_organ[i] = ORGAN_STEM;
+            }
+        } else if let Some(&li) = leaf_of_branch.get(&r) {
+            let root_b = leaf_roots[li as usize];
+            if r == root_b && petiole_end.get(&r).is_some_and(|&e| bin_of(i) <= e) {
+                w_organ[i] = ORGAN_STEM;
+            } else {
+                w_organ[i] = ORGAN_LEAF;
+                w_leaf[i] = li + 1;
+            }
+        }
+    }
+    lap("label", &mut timings);
+
+    // 8. Stipule and apex per leaf.
+    let mut leaves = Vec::with_capacity(n_leaves);
+    let mut per_leaf: Vec<Vec<u32>> = vec![Vec::new(); n_leaves];
+    for i in 0..m {
+        if w_leaf[i] > 0 {
+            per_leaf[w_leaf[i] as usize - 1].push(i as u32);
+        }
+    }
+    let mut w_points = vec![0usize; n_leaves];
+    for i in 0..m {
+        if w_leaf[i] > 0 {
+            w_points[w_leaf[i] as usize - 1] += ws.counts[i] as usize;
+        }
+    }
+    for (li, members) in per_leaf.iter().enumerate() {
+        let id = li as u32 + 1;
+        let (stipule, apex) = if members.is_empty() {
+            (None, None)
+        } else {
+            let b0 = members
+                .iter()
+                .map(|&i| bin_of(i as usize))
+                .min()
+                .unwrap_or(0);
+            let first: Vec<u32> = members
+                .iter()
+                .copied()
+                .filter(|&i| bin_of(i as usize) <= b0)
+                .collect();
+            let c = first
+                .iter()
+                .fold(Vector3::zeros(), |a, &i| a + wp[i as usize].coords)
+                / first.len() as f64;
+            let st = *first
+                .iter()
+                .min_by(|&&a, &&b| {
+                    (wp[a as usize].coords - c)
+                        .norm()
+                        .total_cmp(&(wp[b as usize].coords - c).norm())
+                })
+                .expect("first slice is not empty");
+            let (d, _) = graph::dijkstra(&g_graph, &[st], Some(&|v| w_leaf[v] == id));
+            let ap = members
+                .iter()
+                .copied()
+                .filter(|&i| d[i as usize].is_finite())
+                .max_by(|&a, &b| d[a as usize].total_cmp(&d[b as usize]).then(b.cmp(&a)))
+                .unwrap_or(st);
+            (
+                Some(wp[st as usize] + centre),
+                Some(wp[ap as usize] + centre),
+            )
+        };
+        leaves.push(LeafInfo {
+            id,
+            points: w_points[li],
+            stipule,
+            apex,
+        });
+    }
+    lap("apex", &mut timings);
+
+    // Back to the input points.
+    let mut organ = vec![ORGAN_NONE; points.len()];
+    let mut leaf = vec![0u32; points.len()];
+    for (i, &w) in ws.of_input.iter().enumerate() {
+        if w != NONE {
+            organ[i] = w_organ[w as usize];
+            leaf[i] = w_leaf[w as usize];
+        }
+    }
+    if n_leaves == 0 {
+        notes.push("no leaf found: the cloud is a single unbranched structure".into());
+    }
+    lap("output", &mut timings);
+    let total: f64 = timings.values().sum();
+    timings.insert("total".into(), total);
+    Ok(Segmentation {
+        method: "auto".into(),
+        organ,
+        leaf,
+        leaves,
+        parameters,
+        timings,
+        notes,
+    })
+}

@@ -1,0 +1,184 @@
+//! Evaluation of `segment::auto` over the synthetic set: species × stage ×
+//! seed, printing ARI over plant points, leaf count vs truth, organ accuracy
+//! and time, then a per-species summary.
+//!
+//! ```text
+//! cargo run --release -p plantscan-core --example seg_eval_auto -- \
+//!     [--points 150000] [--seeds 1,2,3] [--stages 0.3,0.8] [--species maize,...]
+//!     [--holes 6] [--frame none|random|yup|small|large] [--clean]
+//! ```
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use plantscan_core::clean::{clean, CleanOptions};
+use plantscan_core::metrics::adjusted_rand_index;
+use plantscan_core::segment::auto::{segment, AutoOptions};
+use plantscan_core::segment::{ORGAN_LEAF, ORGAN_STEM};
+use plantscan_core::synth::{self, Similarity, Species, SynthOptions};
+
+/// One evaluated plant.
+struct Row {
+    species: Species,
+    ari: f64,
+    count_ok: bool,
+    organ_acc: f64,
+}
+
+fn list<T: std::str::FromStr>(s: &str) -> Vec<T> {
+    s.split(',').filter_map(|x| x.trim().parse().ok()).collect()
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let get = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1).cloned())
+    };
+    let points: usize = get("--points")
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(150_000);
+    let seeds: Vec<u64> = get("--seeds").map_or(vec![1, 2, 3], |s| list(&s));
+    let stages: Vec<f64> = get("--stages").map_or(vec![0.3, 0.8], |s| list(&s));
+    let species: Vec<Species> = get("--species").map_or(Species::ALL.to_vec(), |s| list(&s));
+    let holes: usize = get("--holes").and_then(|s| s.parse().ok()).unwrap_or(6);
+    let frame = get("--frame").unwrap_or_else(|| "none".into());
+    let with_clean = args.iter().any(|a| a == "--clean");
+    let verbose = args.iter().any(|a| a == "--verbose");
+    let give_up = args.iter().any(|a| a == "--give-up");
+    println!(
+        "{:<12} {:>5} {:>4} {:>8} {:>6} {:>6} {:>7} {:>8} {:>7} {:>6}",
+        "species", "stage", "seed", "points", "leaves", "truth", "ARI", "organ%", "time s", "up°"
+    );
+    let mut rows = Vec::new();
+    for &sp in &species {
+        for &stage in &stages {
+            for &seed in &seeds {
+                let mut o = SynthOptions::preset(sp, stage).with_seed(seed);
+                o.target_points = Some(points);
+                o.holes = holes;
+                o.ground = with_clean;
+                o.outliers = if with_clean { 0.01 } else { 0.0 };
+                o.transform = match frame.as_str() {
+                    "random" => Some(Similarity::random(seed)),
+                    "yup" => Some(Similarity::y_up()),
+                    "small" => Some(Similarity::scaled(0.01)),
+                    "large" => Some(Similarity::scaled(100.0)),
+                    _ => None,
+                };
+                let plant = synth::generate(&o)?;
+                let (cloud, t_organ, t_leaf) = if with_clean {
+                    let c = clean(&plant.cloud, &CleanOptions::default())?;
+                    let idx = &c.kept;
+                    (
+                        c.cloud.clone(),
+                        idx.iter().map(|&i| plant.organ[i]).collect::<Vec<u8>>(),
+                        idx.iter().map(|&i| plant.leaf[i]).collect::<Vec<u32>>(),
+                    )
+                } else {
+                    (plant.cloud.clone(), plant.organ.clone(), plant.leaf.clone())
+                };
+                let t = Instant::now();
+                let mut ao = AutoOptions::default();
+                if let Some(b) = get("--bin").and_then(|s| s.parse().ok()) {
+                    ao.bin_width = b;
+                }
+                if give_up {
+                    ao.up = Some(plant.truth.frame.up);
+                }
+                let seg = segment(&cloud, &ao)?;
+                let est_up = nalgebra::Vector3::new(
+                    seg.parameters["up_x"],
+                    seg.parameters["up_y"],
+                    seg.parameters["up_z"],
+                );
+                let up_err = est_up
+                    .dot(&plant.truth.frame.up)
+                    .clamp(-1.0, 1.0)
+                    .acos()
+                    .to_degrees();
+                let dt = t.elapsed().as_secs_f64();
+                let mut truth = Vec::new();
+                let mut pred = Vec::new();
+                let mut organ_ok = 0usize;
+                for i in 0..cloud.len() {
+                    let to = t_organ[i];
+                    if to != 1 && to != 2 {
+                        continue;
+                    }
+                    truth.push(if to == 2 { t_leaf[i] as i64 } else { 0 });
+                    pred.push(match seg.organ[i] {
+                        ORGAN_LEAF => seg.leaf[i] as i64,
+                        ORGAN_STEM => 0,
+                        _ => -1,
+                    });
+                    if seg.organ[i] == to {
+                        organ_ok += 1;
+                    }
+                }
+                let ari = adjusted_rand_index(&truth, &pred);
+                let organ_acc = organ_ok as f64 / truth.len().max(1) as f64;
+                let tc = plant.truth.leaf_count;
+                println!(
+                    "{:<12} {:>5.2} {:>4} {:>8} {:>6} {:>6} {:>7.4} {:>8.2} {:>7.2} {:>6.1}",
+                    sp.to_string(),
+                    stage,
+                    seed,
+                    cloud.len(),
+                    seg.leaf_count(),
+                    tc,
+                    ari,
+                    100.0 * organ_acc,
+                    dt,
+                    up_err
+                );
+                if verbose {
+                    let mut cont: BTreeMap<i64, BTreeMap<i64, usize>> = BTreeMap::new();
+                    for (t, p) in truth.iter().zip(&pred) {
+                        *cont.entry(*t).or_default().entry(*p).or_insert(0) += 1;
+                    }
+                    for (t, ps) in &cont {
+                        let tot: usize = ps.values().sum();
+                        let parts: Vec<String> = ps
+                            .iter()
+                            .filter(|(_, &c)| c * 50 >= tot)
+                            .map(|(p, c)| format!("{p}:{:.0}%", 100.0 * *c as f64 / tot as f64))
+                            .collect();
+                        println!("   truth {t:>3} ({tot:>6}) -> {}", parts.join(" "));
+                    }
+                    println!("   params {:?}", seg.parameters);
+                    println!("   timings {:?}", seg.timings);
+                }
+                rows.push(Row {
+                    species: sp,
+                    ari,
+                    count_ok: seg.leaf_count() == tc,
+                    organ_acc,
+                });
+            }
+        }
+    }
+    println!();
+    println!(
+        "{:<12} {:>4} {:>9} {:>9} {:>10} {:>9}",
+        "species", "n", "mean ARI", "min ARI", "count ok%", "organ%"
+    );
+    let mut by: BTreeMap<String, Vec<&Row>> = BTreeMap::new();
+    for r in &rows {
+        by.entry(r.species.to_string()).or_default().push(r);
+    }
+    for (sp, rs) in &by {
+        let n = rs.len() as f64;
+        println!(
+            "{:<12} {:>4} {:>9.4} {:>9.4} {:>10.1} {:>9.2}",
+            sp,
+            rs.len(),
+            rs.iter().map(|r| r.ari).sum::<f64>() / n,
+            rs.iter().map(|r| r.ari).fold(1.0, f64::min),
+            100.0 * rs.iter().filter(|r| r.count_ok).count() as f64 / n,
+            100.0 * rs.iter().map(|r| r.organ_acc).sum::<f64>() / n
+        );
+    }
+    Ok(())
+}

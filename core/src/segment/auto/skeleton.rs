@@ -1,0 +1,351 @@
+//! Level-set skeleton: geodesic bins, connected components per bin, and the
+//! tree of branch segments they form.
+//!
+//! Every working point inherits the segment of its shortest-path-tree
+//! predecessor. In each geodesic bin the points of one segment are split
+//! into connected components (graph edges inside the bin); when a segment
+//! falls apart into several components, it ends and each component starts a
+//! child segment. Components that hold several segments (two branches that
+//! touch again further out) keep their segments apart — labels follow the
+//! shortest paths — and the contact is recorded as a *rejoin*, which the
+//! simplification uses to undo splits around holes.
+
+use std::collections::HashMap;
+
+use nalgebra::Vector3;
+
+use super::graph::{Graph, UnionFind, NONE};
+use nalgebra::Point3;
+
+/// One connected component of one segment in one bin.
+#[derive(Debug, Clone)]
+pub struct Node {
+    /// Segment.
+    pub seg: u32,
+    /// Bin index.
+    pub bin: u32,
+    /// Working points.
+    pub count: u32,
+    /// Sum of positions.
+    pub sum: Vector3<f64>,
+    /// Sum of squared norms of positions.
+    pub sumsq: f64,
+}
+
+/// The level-set skeleton.
+pub struct Skeleton {
+    /// Segment of every working point ([`NONE`] when unreachable).
+    pub seg_of: Vec<u32>,
+    /// Parent segment ([`NONE`] for the root segment 0).
+    pub parent: Vec<u32>,
+    /// Smallest geodesic distance in each segment.
+    pub g_start: Vec<f64>,
+    /// Largest geodesic distance in each segment.
+    pub g_end: Vec<f64>,
+    /// Working points per segment.
+    pub count: Vec<u32>,
+    /// All nodes.
+    pub nodes: Vec<Node>,
+    /// Pairs of segments that share a bin component.
+    pub rejoins: Vec<(u32, u32)>,
+}
+
+/// Builds the skeleton from geodesic distances `g` and predecessors.
+pub fn build(
+    points: &[Point3<f64>],
+    graph: &Graph,
+    g: &[f64],
+    pred: &[u32],
+    delta: f64,
+) -> Skeleton {
+    let n = points.len();
+    let bin = |i: usize| (g[i] / delta) as u32;
+    let mut order: Vec<u32> = (0..n as u32)
+        .filter(|&i| g[i as usize].is_finite())
+        .collect();
+    order.sort_unstable_by(|&a, &b| g[a as usize].total_cmp(&g[b as usize]).then(a.cmp(&b)));
+    let mut uf = UnionFind::new(n);
+    for &i in &order {
+        let i = i as usize;
+        let bi = bin(i);
+        for (j, _) in graph.neighbors(i) {
+            if j > i && g[j].is_finite() && bin(j) == bi {
+                uf.union(i as u32, j as u32);
+            }
+        }
+    }
+    let mut seg_of = vec![NONE; n];
+    let mut inh = vec![NONE; n];
+    let mut parent = vec![NONE];
+    let mut nodes: Vec<Node> = Vec::new();
+    let mut rejoins = Vec::new();
+    let mut local: HashMap<(u32, u32), usize> = HashMap::new();
+    let mut start = 0;
+    while start < order.len() {
+        let b = bin(order[start] as usize);
+        let mut end = start;
+        while end < order.len() && bin(order[end] as usize) == b {
+            end += 1;
+        }
+        let range = &order[start..end];
+        local.clear();
+        // (component, inherited) groups of this bin.
+        let mut groups: Vec<(u32, u32)> = Vec::new();
+        let mut group_of: Vec<usize> = Vec::with_capacity(range.len());
+        for &p in range {
+            let p = p as usize;
+            let q = pred[p];
+            inh[p] = if q == NONE {
+                0
+            } else if bin(q as usize) == b {
+                inh[q as usize]
+            } else {
+                seg_of[q as usize]
+            };
+            if inh[p] == NONE {
+                inh[p] = 0;
+            }
+            let c = uf.find(p as u32);
+            let key = (c, inh[p]);
+            let gi = *local.entry(key).or_insert_with(|| {
+                groups.push(key);
+                groups.len() - 1
+            });
+            group_of.push(gi);
+        }
+        // Segment of every group: continue when the inherited segment has
+        // one group in this bin, else start children.
+        let mut per_label: HashMap<u32, u32> = HashMap::new();
+        for &(_, l) in &groups {
+            *per_label.entry(l).or_insert(0) += 1;
+        }
+        let mut group_seg = Vec::with_capacity(groups.len());
+        for &(_, l) in &groups {
+            if per_label[&l] == 1 {
+                group_seg.push(l);
+            } else {
+                parent.push(l);
+                group_seg.push((parent.len() - 1) as u32);
+            }
+        }
+        let node_base = nodes.len();
+        for &s in &group_seg {
+            nodes.push(Node {
+                seg: s,
+                bin: b,
+                count: 0,
+                sum: Vector3::zeros(),
+                sumsq: 0.0,
+            });
+        }
+        for (k, &p) in range.iter().enumerate() {
+            let gi = group_of[k];
+            let s = group_seg[gi];
+            seg_of[p as usize] = s;
+            let nd = &mut nodes[node_base + gi];
+            let c = points[p as usize].coords;
+            nd.count += 1;
+            nd.sum += c;
+            nd.sumsq += c.norm_squared();
+        }
+        // Rejoins: components holding several segments.
+        let mut by_comp: HashMap<u32, Vec<u32>> = HashMap::new();
+        for (gi, &(c, _)) in groups.iter().enumerate() {
+            by_comp.entry(c).or_default().push(group_seg[gi]);
+        }
+        for (_, segs) in by_comp {
+            if segs.len() >= 2 && segs.len() <= 8 {
+                for a in 0..segs.len() {
+                    for bb in a + 1..segs.len() {
+                        rejoins.push((segs[a], segs[bb]));
+                    }
+                }
+            }
+        }
+        start = end;
+    }
+    let ns = parent.len();
+    let mut g_start = vec![f64::INFINITY; ns];
+    let mut g_end = vec![f64::NEG_INFINITY; ns];
+    let mut count = vec![0u32; ns];
+    for i in 0..n {
+        let s = seg_of[i];
+        if s != NONE {
+            let s = s as usize;
+            g_start[s] = g_start[s].min(g[i]);
+            g_end[s] = g_end[s].max(g[i]);
+            count[s] += 1;
+        }
+    }
+    for s in 0..ns {
+        if count[s] == 0 {
+            g_start[s] = 0.0;
+            g_end[s] = 0.0;
+        }
+    }
+    rejoins.sort_unstable();
+    rejoins.dedup();
+    Skeleton {
+        seg_of,
+        parent,
+        g_start,
+        g_end,
+        count,
+        nodes,
+        rejoins,
+    }
+}
+
+/// The simplified segment tree: segments merged into representatives.
+pub struct Tree {
+    /// Representative of every segment.
+    pub rep: Vec<u32>,
+    /// Alive (representative) segments.
+    pub alive: Vec<u32>,
+    /// Alive children of every alive segment (empty otherwise).
+    pub children: Vec<Vec<u32>>,
+    /// Alive parent of every alive segment ([`NONE`] for the root).
+    pub parent: Vec<u32>,
+    /// Number of tips (childless alive segments) in every alive subtree.
+    pub tips: Vec<u32>,
+    /// Smallest geodesic distance of every alive segment (incl. merged).
+    pub g_start: Vec<f64>,
+    /// Largest geodesic distance over every alive subtree.
+    pub sub_end: Vec<f64>,
+}
+
+/// Simplifies the skeleton's tree: absorbs short or small tip branches into
+/// their parent, merges chains, then merges sibling tips that rejoin (the
+/// two sides of a hole).
+pub fn simplify(sk: &Skeleton, l_min: f64, p_min: u32) -> Tree {
+    let ns = sk.parent.len();
+    let mut uf = UnionFind::new(ns);
+    let mut orig_children: Vec<Vec<u32>> = vec![Vec::new(); ns];
+    for s in 1..ns {
+        let p = sk.parent[s];
+        if p != NONE {
+            orig_children[p as usize].push(s as u32);
+        }
+    }
+    let mut sub_end = sk.g_end.clone();
+    let mut sub_count: Vec<u64> = sk.count.iter().map(|&c| c as u64).collect();
+    let mut alive_children: Vec<Vec<u32>> = vec![Vec::new(); ns];
+    for s in (0..ns).rev() {
+        for &c in &orig_children[s] {
+            sub_end[s] = sub_end[s].max(sub_end[c as usize]);
+            sub_count[s] += sub_count[c as usize];
+        }
+        let mut kids: Vec<u32> = Vec::new();
+        for &c in &orig_children[s] {
+            let cu = c as usize;
+            if alive_children[cu].is_empty()
+                && (sub_end[cu] - sk.g_start[cu] < l_min || sub_count[cu] < p_min as u64)
+            {
+                uf.union(s as u32, c);
+            } else {
+                kids.push(c);
+            }
+        }
+        if kids.len() == 1 {
+            let c = kids[0];
+            uf.union(s as u32, c);
+            kids = std::mem::take(&mut alive_children[c as usize]);
+        }
+        alive_children[s] = kids;
+    }
+    let mut tree = finish(sk, &mut uf);
+    // Rejoining sibling tips (both sides of a hole, or of a gap in the
+    // sampling) are one branch.
+    let mut changed = false;
+    for &(a, b) in &sk.rejoins {
+        let (ra, rb) = (uf.find(a), uf.find(b));
+        if ra == rb {
+            continue;
+        }
+        let (pa, pb) = (tree.parent[ra as usize], tree.parent[rb as usize]);
+        if pa == NONE || pa != pb {
+            continue;
+        }
+        if tree.tips[ra as usize] == 1 && tree.tips[rb as usize] == 1 {
+            uf.union(ra, rb);
+            changed = true;
+        }
+    }
+    if changed {
+        tree = finish(sk, &mut uf);
+        // Parents left with a single child absorb it.
+        loop {
+            let mut any = false;
+            for &s in &tree.alive.clone() {
+                if tree.children[s as usize].len() == 1 {
+                    uf.union(s, tree.children[s as usize][0]);
+                    any = true;
+                }
+            }
+            if !any {
+                break;
+            }
+            tree = finish(sk, &mut uf);
+        }
+    }
+    tree
+}
+
+fn finish(sk: &Skeleton, uf: &mut UnionFind) -> Tree {
+    let ns = sk.parent.len();
+    let rep: Vec<u32> = (0..ns as u32).map(|s| uf.find(s)).collect();
+    let alive: Vec<u32> = (0..ns as u32).filter(|&s| rep[s as usize] == s).collect();
+    let mut parent = vec![NONE; ns];
+    let mut children: Vec<Vec<u32>> = vec![Vec::new(); ns];
+    let mut g_start = vec![f64::INFINITY; ns];
+    for (s, &r) in rep.iter().enumerate() {
+        if sk.count[s] > 0 {
+            g_start[r as usize] = g_start[r as usize].min(sk.g_start[s]);
+        }
+    }
+    for &s in &alive {
+        if s == 0 {
+            continue;
+        }
+        // Alive parent: the representative of the first original ancestor
+        // outside this segment's merged set.
+        let mut p = sk.parent[s as usize];
+        while p != NONE && rep[p as usize] == s {
+            p = sk.parent[p as usize];
+        }
+        if p != NONE {
+            let rp = rep[p as usize];
+            parent[s as usize] = rp;
+            children[rp as usize].push(s);
+        }
+    }
+    // Merged siblings may carry original segments whose parents are inside
+    // other merged sets; the walk above uses the representative's own chain.
+    let mut tips = vec![0u32; ns];
+    let mut sub_end = vec![f64::NEG_INFINITY; ns];
+    for (s, &r) in rep.iter().enumerate() {
+        if sk.count[s] > 0 {
+            sub_end[r as usize] = sub_end[r as usize].max(sk.g_end[s]);
+        }
+    }
+    for &s in alive.iter().rev() {
+        let su = s as usize;
+        if children[su].is_empty() {
+            tips[su] = 1;
+        }
+        let p = parent[su];
+        if p != NONE {
+            tips[p as usize] += tips[su];
+            sub_end[p as usize] = sub_end[p as usize].max(sub_end[su]);
+        }
+    }
+    Tree {
+        rep,
+        alive,
+        children,
+        parent,
+        tips,
+        g_start,
+        sub_end,
+    }
+}

@@ -1,0 +1,206 @@
+//! `segment::auto`: accuracy per species on small synthetic plants,
+//! invariance under similarity transforms and y-up, degenerate inputs.
+
+use plantscan_core::metrics::adjusted_rand_index;
+use plantscan_core::segment::auto::{segment, segment_points, AutoOptions};
+use plantscan_core::segment::{Segmentation, ORGAN_LEAF, ORGAN_NONE, ORGAN_STEM};
+use plantscan_core::synth::{self, Similarity, Species, SynthOptions, SynthPlant};
+use plantscan_core::{Error, PointCloud};
+
+fn plant(species: Species, stage: f64, seed: u64, transform: Option<Similarity>) -> SynthPlant {
+    let mut o = SynthOptions::preset(species, stage).with_seed(seed);
+    o.target_points = Some(40_000);
+    o.ground = false;
+    o.holes = 4;
+    o.transform = transform;
+    synth::generate(&o).unwrap()
+}
+
+/// (ARI over plant points, organ accuracy).
+fn score(p: &SynthPlant, s: &Segmentation) -> (f64, f64) {
+    let mut t = Vec::new();
+    let mut q = Vec::new();
+    let mut ok = 0usize;
+    for i in 0..p.cloud.len() {
+        let o = p.organ[i];
+        if o != 1 && o != 2 {
+            continue;
+        }
+        t.push(if o == 2 { p.leaf[i] as i64 } else { 0 });
+        q.push(match s.organ[i] {
+            ORGAN_LEAF => s.leaf[i] as i64,
+            ORGAN_STEM => 0,
+            _ => -1,
+        });
+        ok += usize::from(s.organ[i] == o);
+    }
+    (adjusted_rand_index(&t, &q), ok as f64 / t.len() as f64)
+}
+
+fn check_consistency(s: &Segmentation, n: usize) {
+    assert_eq!(s.method, "auto");
+    assert_eq!(s.organ.len(), n);
+    assert_eq!(s.leaf.len(), n);
+    for (i, l) in s.leaves.iter().enumerate() {
+        assert_eq!(l.id as usize, i + 1);
+        assert!(l.points > 0);
+        assert!(l.stipule.is_some() && l.apex.is_some());
+    }
+    for i in 0..n {
+        if s.leaf[i] > 0 {
+            assert_eq!(s.organ[i], ORGAN_LEAF);
+            assert!(s.leaf[i] as usize <= s.leaves.len());
+        }
+    }
+}
+
+/// Thresholds measured on these exact plants with the up axis known (as
+/// the cleaner provides it from the ground), a margin below the measured
+/// values; the full table is `examples/seg_eval_auto.rs`.
+#[test]
+fn accuracy_per_species_with_known_up() {
+    let cases = [
+        (Species::Tomato, 0.8, 0.9, 0.95),
+        (Species::Chilli, 0.8, 0.85, 0.93),
+        (Species::Cauliflower, 0.3, 0.85, 0.93),
+        (Species::Maize, 0.3, 0.7, 0.9),
+        (Species::Lettuce, 0.8, 0.35, 0.85),
+    ];
+    for (sp, stage, min_ari, min_organ) in cases {
+        let p = plant(sp, stage, 1, None);
+        let opts = AutoOptions {
+            up: Some(p.truth.frame.up),
+            ..Default::default()
+        };
+        let s = segment(&p.cloud, &opts).unwrap();
+        check_consistency(&s, p.cloud.len());
+        let (ari, organ) = score(&p, &s);
+        eprintln!(
+            "{sp} {stage}: ARI {ari:.3} organ {organ:.3} leaves {} / {}",
+            s.leaf_count(),
+            p.truth.leaf_count
+        );
+        assert!(ari >= min_ari, "{sp} {stage}: ARI {ari:.3} < {min_ari}");
+        assert!(
+            organ >= min_organ,
+            "{sp} {stage}: organ {organ:.3} < {min_organ}"
+        );
+    }
+}
+
+/// The same plant in other frames (rotated + translated + scaled, y-up,
+/// ×0.01, ×100), up axis estimated: the same segmentation quality.
+#[test]
+fn invariant_under_similarity_and_y_up() {
+    let frames = [
+        None,
+        Some(Similarity::random(5)),
+        Some(Similarity::y_up()),
+        Some(Similarity::scaled(0.01)),
+        Some(Similarity::scaled(100.0)),
+    ];
+    let mut results = Vec::new();
+    for f in frames {
+        let p = plant(Species::Tomato, 0.8, 2, f);
+        let s = segment(&p.cloud, &AutoOptions::default()).unwrap();
+        check_consistency(&s, p.cloud.len());
+        let (ari, organ) = score(&p, &s);
+        let u = p.truth.frame.up;
+        let dot =
+            s.parameters["up_x"] * u.x + s.parameters["up_y"] * u.y + s.parameters["up_z"] * u.z;
+        let up_err = dot.clamp(-1.0, 1.0).acos().to_degrees();
+        eprintln!(
+            "frame {:?}: ARI {ari:.3} organ {organ:.3} leaves {} up error {up_err:.1} deg",
+            f.map(|s| s.scale),
+            s.leaf_count()
+        );
+        results.push((ari, organ, s.leaf_count()));
+    }
+    let (a0, o0, n0) = results[0];
+    assert!(a0 >= 0.9, "identity frame ARI {a0:.3}");
+    for &(a, o, n) in &results[1..] {
+        assert!((a - a0).abs() <= 0.03, "ARI {a:.3} vs {a0:.3}");
+        assert!((o - o0).abs() <= 0.02, "organ {o:.3} vs {o0:.3}");
+        assert!(n.abs_diff(n0) <= 1, "leaf count {n} vs {n0}");
+    }
+}
+
+#[test]
+fn degenerate_inputs_give_errors_not_panics() {
+    let opts = AutoOptions::default();
+    assert!(matches!(
+        segment(&PointCloud::default(), &opts),
+        Err(Error::InvalidInput(_))
+    ));
+    let one = vec![[1.0, 2.0, 3.0].into()];
+    assert!(matches!(
+        segment_points(&one, &opts),
+        Err(Error::InvalidInput(_))
+    ));
+    let same = vec![[1.0, 2.0, 3.0].into(); 1000];
+    assert!(matches!(
+        segment_points(&same, &opts),
+        Err(Error::InvalidInput(_))
+    ));
+    let nan = vec![[f64::NAN, 0.0, 0.0].into(); 100];
+    assert!(matches!(
+        segment_points(&nan, &opts),
+        Err(Error::InvalidInput(_))
+    ));
+    // A flat square: no extent along its normal.
+    let flat: Vec<_> = (0..2500)
+        .map(|i| [(i % 50) as f64, (i / 50) as f64, 0.0].into())
+        .collect();
+    let up = AutoOptions {
+        up: Some([0.0, 0.0, 1.0].into()),
+        ..Default::default()
+    };
+    assert!(segment_points(&flat, &up).is_err());
+    // Bad options.
+    let bad = AutoOptions {
+        up: Some([0.0, 0.0, 0.0].into()),
+        ..Default::default()
+    };
+    assert!(matches!(
+        segment_points(&flat, &bad),
+        Err(Error::InvalidOption { .. })
+    ));
+    let bad = AutoOptions {
+        bin_width: f64::NAN,
+        ..Default::default()
+    };
+    assert!(bad.validate().is_err());
+}
+
+#[test]
+fn nan_points_and_no_plant_give_clear_results() {
+    // A plant with some NaN points: those get organ 0, the rest is segmented.
+    let p = plant(Species::Chilli, 0.5, 3, None);
+    let mut pts = p.cloud.positions.clone();
+    for i in (0..pts.len()).step_by(97) {
+        pts[i] = [f64::NAN, 0.0, f64::INFINITY].into();
+    }
+    let s = segment_points(&pts, &AutoOptions::default()).unwrap();
+    check_consistency(&s, pts.len());
+    for i in (0..pts.len()).step_by(97) {
+        assert_eq!(s.organ[i], ORGAN_NONE);
+    }
+    assert!(s.leaf_count() >= 3);
+    // Random noise in a cube and a straight line: no panic, a result.
+    let mut x = 12345u64;
+    let mut rnd = || {
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let cube: Vec<_> = (0..5000).map(|_| [rnd(), rnd(), rnd()].into()).collect();
+    let s = segment_points(&cube, &AutoOptions::default()).unwrap();
+    check_consistency(&s, cube.len());
+    let line: Vec<_> = (0..3000)
+        .map(|i| [0.001 * rnd(), 0.001 * rnd(), i as f64 * 0.01].into())
+        .collect();
+    let s = segment_points(&line, &AutoOptions::default()).unwrap();
+    check_consistency(&s, line.len());
+    assert_eq!(s.leaf_count(), 0);
+}
