@@ -309,8 +309,8 @@ fn dbscan_matches_brute_force() {
                 );
                 // Through the segmentation: noise is organ 0.
                 let seg = dbscan::segment(&pts, &dbscan::DbscanOptions::new(eps, min_pts)).unwrap();
-                for i in 0..pts.len() {
-                    assert_eq!(seg.organ[i] == ORGAN_NONE, want[i] < 0);
+                for (organ, w) in seg.organ.iter().zip(&want) {
+                    assert_eq!(*organ == ORGAN_NONE, *w < 0);
                 }
             }
         }
