@@ -82,7 +82,8 @@ pub struct LeafSurface {
     fmax: f64,
     e1: Vector3<f64>,
     e2: Vector3<f64>,
-    fold: f64,
+    sin_fold: f64,
+    cos_fold: f64,
     cup: f64,
     wave: f64,
     twist: f64,
@@ -119,12 +120,13 @@ fn sinc(x: f64) -> f64 {
     }
 }
 
-/// Derivative of [`sinc`].
-fn dsinc(x: f64) -> f64 {
+/// `(sinc(x), sinc′(x))` given `sin x` and `cos x`.
+fn sinc_dsinc(x: f64, s: f64, c: f64) -> (f64, f64) {
     if x.abs() < 1e-3 {
-        -x / 3.0 + x * x * x / 30.0
+        let x2 = x * x;
+        (1.0 - x2 / 6.0 + x2 * x2 / 120.0, -x / 3.0 + x * x2 / 30.0)
     } else {
-        (x * x.cos() - x.sin()) / (x * x)
+        (s / x, (x * c - s) / (x * x))
     }
 }
 
@@ -176,7 +178,8 @@ impl LeafSurface {
         LeafSurface {
             e1: Vector3::new(az.cos(), az.sin(), 0.0),
             e2: Vector3::new(-az.sin(), az.cos(), 0.0),
-            fold: geom.fold_deg.to_radians(),
+            sin_fold: geom.fold_deg.to_radians().sin(),
+            cos_fold: geom.fold_deg.to_radians().cos(),
             cup: geom.cup_deg.to_radians(),
             wave: geom.wave_deg.to_radians(),
             twist: geom.twist_deg.to_radians(),
@@ -284,9 +287,13 @@ impl LeafSurface {
         let v = t.abs().min(1.0);
         let (beta, dbeta) = sl.beta[side];
         let m = 0.5 * beta * v;
-        let a = self.fold + m;
-        let (sa, ca) = a.sin_cos();
-        let (sm, dsm) = (sinc(m), dsinc(m));
+        let (s_m, c_m) = m.sin_cos();
+        // a = fold + m, by angle addition from the precomputed fold.
+        let (sa, ca) = (
+            self.sin_fold * c_m + self.cos_fold * s_m,
+            self.cos_fold * c_m - self.sin_fold * s_m,
+        );
+        let (sm, dsm) = sinc_dsinc(m, s_m, c_m);
         let sy = v * ca * sm;
         let sz = v * sa * sm;
         let dsy_db = 0.5 * v * v * (ca * dsm - sa * sm);
@@ -294,7 +301,7 @@ impl LeafSurface {
         let (cy, cz) = (sign * sy, sz);
         let (cys, czs) = (sign * dsy_db * dbeta, dsz_db * dbeta);
         // ψ = fold + β·v = a + m
-        let (spsi, cpsi) = (a + m).sin_cos();
+        let (spsi, cpsi) = (sa * c_m + ca * s_m, ca * c_m - sa * s_m);
         let (cyt, czt) = (cpsi, sign * spsi);
 
         let w = sl.w;
@@ -337,9 +344,12 @@ impl LeafSurface {
     /// V-fold is a kink at `t = 0`), with square-root-type behaviour of
     /// `w(s)` at the stipule and apex. So: Gauss–Legendre in `t` on each
     /// half, Gauss–Legendre in `s` on each interior segment, tanh–sinh on the
-    /// first and last segments. Two resolutions are computed (4 and 8 `s`
-    /// nodes per segment with 8 and 16 `t` nodes per half); returns `(finer
-    /// value, |finer − coarser|)`, the latter a pessimistic error estimate.
+    /// first and last segments. The resolution (`n` `s` nodes per segment,
+    /// `2n` `t` nodes per half) is doubled from `n = 3` until two successive
+    /// levels agree to 1e-7 relative (or `n = 48`); returns `(finest value,
+    /// |finest − previous|)`. The convergence is exponential, so that
+    /// difference bounds the error of the *coarser* level: the returned finer
+    /// value is typically accurate to ~1e-11 relative.
     pub fn area_with_error(&self) -> (f64, f64) {
         let inner = |s: f64, x: &[f64], wt: &[f64]| -> f64 {
             let sl = self.slice(s);
@@ -373,9 +383,18 @@ impl LeafSurface {
             }
             (total, err)
         };
-        let coarse = run(4, 8, 1e-8);
-        let (fine, fine_err) = run(8, 16, 1e-11);
-        (fine, (fine - coarse.0).abs().max(fine_err))
+        // Double the resolution until two successive levels agree.
+        let mut prev = run(3, 6, 1e-9).0;
+        let mut ns = 6;
+        loop {
+            let (cur, ts_err) = run(ns, 2 * ns, 1e-11);
+            let err = (cur - prev).abs().max(ts_err);
+            if err <= 1e-7 * cur.abs() || ns >= 48 {
+                return (cur, err);
+            }
+            prev = cur;
+            ns *= 2;
+        }
     }
 
     /// Chord width: `max_s |P(s, 1) − P(s, −1)|`, by a 512-step scan and a
@@ -428,14 +447,24 @@ impl LeafSurface {
             let s = l * i as f64 / 48.0;
             let (_, _, th, slope) = self.midrib(s);
             let n0 = self.to_global(Vector3::new(-th.sin(), 0.0, th.cos()));
-            let mid = self.point(s, 0.0);
+            let sl = self.slice(s);
+            let mid = self.eval_on(&sl, 0.0).p;
             for j in 0..=16 {
                 let t = -1.0 + 2.0 * j as f64 / 16.0;
-                let o = (self.point(s, t) - mid).dot(&n0);
+                let o = (self.eval_on(&sl, t).p - mid).dot(&n0);
                 m = m.min(1.0 - slope * o);
             }
         }
         m
+    }
+
+    /// The points of an `(ns+1) × (nt+1)` parameter lattice, row by row.
+    pub(crate) fn lattice(&self, ns: usize, nt: usize) -> impl Iterator<Item = Point3<f64>> + '_ {
+        let l = self.geom.length;
+        (0..=ns).flat_map(move |i| {
+            let sl = self.slice(l * i as f64 / ns as f64);
+            (0..=nt).map(move |j| self.eval_on(&sl, -1.0 + 2.0 * j as f64 / nt as f64).p)
+        })
     }
 
     /// The closest surface point to `x`: `(s, t, distance)`. A 64×17 lattice
@@ -511,6 +540,11 @@ impl Surface for LeafSurface {
     fn eval_n(&self, u: f64, v: f64) -> (Point3<f64>, Vector3<f64>) {
         let e = self.eval_full(u, v);
         (e.p, e.ps.cross(&e.pt))
+    }
+
+    fn eval_row(&self, u: f64, vs: &[f64]) -> Vec<Point3<f64>> {
+        let sl = self.slice(u);
+        vs.iter().map(|&v| self.eval_on(&sl, v).p).collect()
     }
 
     fn area_element_row(&self, u: f64, vs: &[f64]) -> Vec<f64> {

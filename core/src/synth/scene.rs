@@ -120,14 +120,8 @@ impl PlantModel {
     pub fn footprint_radius(&self) -> f64 {
         let mut r = self.r_base;
         for l in &self.leaves {
-            let len = l.surface.geometry().length;
-            for i in 0..=64 {
-                for j in 0..=8 {
-                    let p = l
-                        .surface
-                        .point(len * i as f64 / 64.0, -1.0 + 0.25 * j as f64);
-                    r = r.max(p.x.hypot(p.y));
-                }
+            for p in l.surface.lattice(64, 8) {
+                r = r.max(p.x.hypot(p.y));
             }
         }
         r
@@ -153,18 +147,11 @@ fn floor_z(x: f64, y: f64, pot: Option<&Pot>) -> f64 {
 /// own height above the floor if that is less (rosette blades start at the
 /// soil).
 fn clearance(s: &LeafSurface, pot: Option<&Pot>) -> f64 {
-    let g = s.geometry();
-    let len = g.length;
-    let st = g.stipule;
+    let st = s.geometry().stipule;
     let needed = CLEARANCE.min((st.z - floor_z(st.x, st.y, pot)).max(0.0));
-    let mut m = f64::INFINITY;
-    for i in 0..=48 {
-        for j in 0..=8 {
-            let p = s.point(len * i as f64 / 48.0, -1.0 + 0.25 * j as f64);
-            m = m.min(p.z - floor_z(p.x, p.y, pot) - needed + 1e-9);
-        }
-    }
-    m
+    s.lattice(48, 8)
+        .map(|p| p.z - floor_z(p.x, p.y, pot) - needed + 1e-9)
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Builds the plant geometry.
@@ -315,7 +302,7 @@ pub(crate) fn build(opts: &SynthOptions, rng: &mut ChaCha8Rng) -> PlantModel {
             let surface = geom.surface();
             attempt += 1;
             let ok_ground = clearance(&surface, pot.as_ref()) >= 0.0;
-            let ok_self = surface.min_offset_factor() > 0.2;
+            let ok_self = !ok_ground || surface.min_offset_factor() > 0.2;
             if (ok_ground && ok_self) || attempt > 40 {
                 let petiole = petiole_arc.map(|a| {
                     // Where the petiole leaves the stem surface.

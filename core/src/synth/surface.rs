@@ -34,6 +34,11 @@ pub(crate) trait Surface: Send + Sync {
         (self.eval(u, v), pu.cross(&pv))
     }
 
+    /// Positions at `(u, v)` for every `v` in `vs`.
+    fn eval_row(&self, u: f64, vs: &[f64]) -> Vec<Point3<f64>> {
+        vs.iter().map(|&v| self.eval(u, v)).collect()
+    }
+
     /// Area elements `|P_u × P_v|` at `(u, v)` for every `v` in `vs`.
     fn area_element_row(&self, u: f64, vs: &[f64]) -> Vec<f64> {
         vs.iter().map(|&v| self.eval_n(u, v).1.norm()).collect()
@@ -217,12 +222,14 @@ pub(crate) fn extreme_z(s: &dyn Surface, sign: f64) -> (f64, Point3<f64>) {
     let [u0, u1, v0, v1] = s.domain();
     let (nu, nv) = (64usize, 24usize);
     let mut cand: Vec<(f64, f64, f64)> = Vec::with_capacity((nu + 1) * (nv + 1));
+    let vs: Vec<f64> = (0..=nv)
+        .map(|j| v0 + (v1 - v0) * j as f64 / nv as f64)
+        .collect();
     for i in 0..=nu {
-        for j in 0..=nv {
-            let u = u0 + (u1 - u0) * i as f64 / nu as f64;
-            let v = v0 + (v1 - v0) * j as f64 / nv as f64;
+        let u = u0 + (u1 - u0) * i as f64 / nu as f64;
+        for (p, &v) in s.eval_row(u, &vs).iter().zip(&vs) {
             if s.keep(u, v) {
-                cand.push((sign * s.eval(u, v).z, u, v));
+                cand.push((sign * p.z, u, v));
             }
         }
     }
