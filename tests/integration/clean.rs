@@ -180,6 +180,27 @@ fn plant_only_clouds_keep_every_point() {
 }
 
 #[test]
+fn ground_smaller_than_the_plant() {
+    // The ground patch (0.3 m) is narrower than the leaves' spread (0.5 m).
+    for colors in [true, false] {
+        let s = scene(100_000, |o| {
+            o.ground_half_size = 0.15;
+            o.colors = colors;
+            o.frame = Frame::random(31, 2.0);
+        });
+        let c = clean(&s.cloud, &CleanOptions::default()).unwrap();
+        let k = kept(&s, &c);
+        let msg = summary(&k, &c);
+        log(&format!("tight ground, colours {colors}"), &k, &c);
+        assert!(k.plant >= 0.99, "{msg}");
+        if colors {
+            assert!(k.ground <= 0.01, "{msg}");
+            assert!(angle_deg(c.report.up, s.up) < 1.0, "{msg}");
+        }
+    }
+}
+
+#[test]
 fn plant_only_cloud_with_outliers() {
     let s = scene(80_000, |o| {
         o.ground = false;
@@ -305,4 +326,121 @@ fn report_serialises_to_json() {
     assert!(v["steps"].as_array().unwrap().len() >= 4);
     assert!(v["spacing"]["median"].as_f64().unwrap() > 0.0);
     assert_eq!(v["up_source"], "GroundPlane");
+}
+
+mod on_synthetic_plants {
+    //! The pipeline on `synth` plants of every species.
+
+    use super::{angle_deg, clean, CleanOptions, UpSource};
+    use plantscan_core::synth::{
+        self, Similarity, Species, SynthOptions, ORGAN_BACKGROUND, ORGAN_LEAF, ORGAN_OUTLIER,
+        ORGAN_STEM,
+    };
+
+    struct Rates {
+        background: f64,
+        plant: f64,
+        outliers: f64,
+        plant_removed: usize,
+        up_err: f64,
+        up_source: UpSource,
+        confidence: f64,
+    }
+
+    fn run(o: &SynthOptions) -> Rates {
+        let p = synth::generate(o).unwrap();
+        let c = clean(&p.cloud, &CleanOptions::default()).unwrap();
+        let mut keep = vec![false; p.cloud.len()];
+        for &i in &c.kept {
+            keep[i] = true;
+        }
+        let rate = |want: &dyn Fn(u8) -> bool| {
+            let (mut k, mut n) = (0usize, 0usize);
+            for (&org, &kk) in p.organ.iter().zip(&keep) {
+                if want(org) {
+                    n += 1;
+                    k += kk as usize;
+                }
+            }
+            if n == 0 {
+                f64::NAN
+            } else {
+                k as f64 / n as f64
+            }
+        };
+        let plant = |o: u8| o == ORGAN_STEM || o == ORGAN_LEAF;
+        Rates {
+            background: rate(&|o| o == ORGAN_BACKGROUND),
+            plant: rate(&plant),
+            outliers: rate(&|o| o == ORGAN_OUTLIER),
+            plant_removed: p
+                .organ
+                .iter()
+                .zip(&keep)
+                .filter(|(&o, &k)| plant(o) && !k)
+                .count(),
+            up_err: angle_deg(c.report.up, p.truth.frame.up),
+            up_source: c.report.up_source,
+            confidence: c.report.up_confidence,
+        }
+    }
+
+    fn log(name: &str, r: &Rates) {
+        eprintln!(
+            "[clean/synth] {name}: kept background {:.4} plant {:.5} ({} removed) outliers {:.4}; \
+             up {:?} err {:.2} deg conf {:.2}",
+            r.background, r.plant, r.plant_removed, r.outliers, r.up_source, r.up_err, r.confidence
+        );
+    }
+
+    #[test]
+    fn with_ground_pot_and_outliers() {
+        for (i, sp) in Species::ALL.into_iter().enumerate() {
+            for pot in [false, true] {
+                let mut o = SynthOptions::preset(sp, 0.7).with_seed(100 + i as u64);
+                o.target_points = Some(60_000);
+                o.outliers = 0.03;
+                o.pot = pot;
+                o.transform = Some(if pot {
+                    Similarity::random(7 + i as u64)
+                } else {
+                    Similarity::y_up()
+                });
+                let r = run(&o);
+                let name = format!("{sp:?} pot {pot}");
+                log(&name, &r);
+                assert!(r.background <= 0.01, "{name}");
+                assert!(r.plant >= 0.99, "{name}");
+                // Synthetic outliers fill the plant's (flat, for rosettes)
+                // bounding box, so more of them lie within a few spacings
+                // of a leaf, where no method can tell them apart.
+                assert!(r.outliers <= 0.10, "{name}");
+                assert_eq!(r.up_source, UpSource::GroundPlane, "{name}");
+                assert!(r.up_err < 2.0, "{name}");
+            }
+        }
+    }
+
+    #[test]
+    fn plant_only() {
+        for (i, sp) in Species::ALL.into_iter().enumerate() {
+            let mut o = SynthOptions::preset(sp, 0.7).with_seed(200 + i as u64);
+            o.target_points = Some(40_000);
+            o.ground = false;
+            o.transform = Some(Similarity::random(30 + i as u64));
+            let r = run(&o);
+            let name = format!("{sp:?} plant-only");
+            log(&name, &r);
+            assert_eq!(r.plant_removed, 0, "{name}");
+            assert_eq!(r.up_source, UpSource::PlantShape, "{name}");
+            // Leaves facing up give the up axis; maize (leaves in one
+            // vertical plane, drooping) defeats the shape cues, which the
+            // confidence must then admit.
+            if sp == Species::Maize {
+                assert!(r.up_err < 10.0 || r.confidence < 0.3, "{name}");
+            } else {
+                assert!(r.up_err < 10.0, "{name}");
+            }
+        }
+    }
 }

@@ -8,7 +8,11 @@
 //!   outliers. An optional floor ([`SorOptions::protect_ratio`]) never
 //!   removes points whose `d̄ᵢ` is within a multiple of the median `d̄`: on
 //!   a clean plant-only cloud `σ` is tiny and plain SOR would shave off leaf
-//!   edges and sparser patches.
+//!   edges and sparser patches. Optionally ([`SorOptions::rescue_attached`])
+//!   a flagged point is kept when one of its `k` neighbours is close
+//!   (within twice the median mean neighbour distance) and kept,
+//!   repeatedly — the tip of a thin petiole is attached to the plant, an
+//!   outlier is not.
 //! * **Radius outlier removal** (ROR), as PCL's `RadiusOutlierRemoval`:
 //!   points with fewer than `min_neighbors` *other* points within `radius`
 //!   are outliers.
@@ -16,6 +20,7 @@
 //! Points with non-finite coordinates are always removed by both.
 
 use nalgebra::Point3;
+use rayon::prelude::*;
 
 use super::{check_cloud, spacing_of, Filtered, Length, StepReport};
 use crate::cloud::PointCloud;
@@ -39,6 +44,12 @@ pub struct SorOptions {
     ///
     /// [`clean`]: super::clean
     pub protect_ratio: Option<f64>,
+    /// Keep flagged points with a kept neighbour (among their `k` nearest)
+    /// within twice the median mean neighbour distance, repeatedly.
+    /// Default `false`; the [`clean`] pipeline uses `true`.
+    ///
+    /// [`clean`]: super::clean
+    pub rescue_attached: bool,
 }
 
 impl Default for SorOptions {
@@ -47,6 +58,7 @@ impl Default for SorOptions {
             k: 20,
             std_ratio: 2.0,
             protect_ratio: None,
+            rescue_attached: false,
         }
     }
 }
@@ -131,13 +143,15 @@ pub fn statistical_outlier_mask(
     let var = valid.iter().map(|d| (d - mu) * (d - mu)).sum::<f64>() / (n - 1.0);
     let sigma = var.sqrt();
     let threshold = mu + opts.std_ratio * sigma;
+    let median = {
+        let mut v = valid.clone();
+        let mid = v.len() / 2;
+        *v.select_nth_unstable_by(mid, f64::total_cmp).1
+    };
+    report.param("median_distance", median);
     let floor = match opts.protect_ratio {
         None => f64::NEG_INFINITY,
         Some(r) => {
-            let mut v = valid.clone();
-            let mid = v.len() / 2;
-            let median = *v.select_nth_unstable_by(mid, f64::total_cmp).1;
-            report.param("median_distance", median);
             report.param("protect_ratio", r);
             report.param("protected_below", r * median);
             r * median
@@ -146,10 +160,51 @@ pub fn statistical_outlier_mask(
     report.param("mean_distance", mu);
     report.param("std_distance", sigma);
     report.param("threshold", threshold);
-    let keep: Vec<bool> = mean_d
+    let mut keep: Vec<bool> = mean_d
         .iter()
         .map(|&d| !d.is_nan() && (d <= threshold || d <= floor))
         .collect();
+    if opts.rescue_attached {
+        let reach = 2.0 * median;
+        let mut rescued = 0usize;
+        // Close neighbours of every flagged point (flagged points are few).
+        let flagged: Vec<usize> = (0..keep.len())
+            .filter(|&i| !keep[i] && !mean_d[i].is_nan())
+            .collect();
+        let close: Vec<Vec<u32>> = flagged
+            .par_iter()
+            .map(|&i| {
+                index
+                    .neighbors_of(i, opts.k)
+                    .iter()
+                    .filter(|n| n.distance <= reach)
+                    .map(|n| n.index as u32)
+                    .collect()
+            })
+            .collect();
+        let mut pending: Vec<usize> = (0..flagged.len()).collect();
+        for _round in 0..100 {
+            let before = pending.len();
+            pending.retain(|&f| {
+                let attached = close[f].iter().any(|&j| keep[j as usize]);
+                if attached {
+                    keep[flagged[f]] = true;
+                    rescued += 1;
+                }
+                !attached
+            });
+            if pending.len() == before {
+                break;
+            }
+        }
+        report.param("rescued", rescued as f64);
+        if rescued > 0 {
+            report.note(format!(
+                "{rescued} flagged point(s) kept: attached to kept points (a neighbour within \
+                 {reach:.6})"
+            ));
+        }
+    }
     report.count_mask(&keep);
     let nan = mean_d.len() - valid.len();
     if nan > 0 {
@@ -295,6 +350,38 @@ mod tests {
     }
 
     #[test]
+    fn rescue_keeps_thin_attached_structures() {
+        // A grid with a thin "petiole" (a line of points) sticking out
+        // sideways, and two isolated outliers.
+        let (mut pts, n) = grid_with_outliers();
+        pts.truncate(n);
+        for i in 1..=60 {
+            pts.push(Point3::new(0.99 + i as f64 * 0.02, 0.5, 0.0));
+        }
+        let n_line = pts.len();
+        pts.push(Point3::new(3.0, 3.0, 3.0));
+        pts.push(Point3::new(-2.0, 0.5, 1.0));
+        let index = SpatialIndex::new(&pts);
+        let plain = SorOptions {
+            protect_ratio: Some(3.0),
+            ..Default::default()
+        };
+        let (keep, _) = statistical_outlier_mask(&index, &plain).unwrap();
+        assert!(
+            keep[n..n_line].iter().any(|&k| !k),
+            "the line's tip is flagged"
+        );
+        let rescue = SorOptions {
+            rescue_attached: true,
+            ..plain
+        };
+        let (keep, rep) = statistical_outlier_mask(&index, &rescue).unwrap();
+        assert!(keep[..n_line].iter().all(|&k| k), "{rep:?}");
+        assert!(!keep[n_line] && !keep[n_line + 1]);
+        assert!(rep.parameters["rescued"] > 0.0);
+    }
+
+    #[test]
     fn ror_counts_other_points() {
         let (pts, n) = grid_with_outliers();
         let index = SpatialIndex::new(&pts);
@@ -357,6 +444,7 @@ mod tests {
                 k: 3,
                 std_ratio: 5.0,
                 protect_ratio: None,
+                rescue_attached: false,
             },
         )
         .unwrap();

@@ -30,7 +30,8 @@ pub struct CleanOptions {
     /// Radius outlier removal. Default `None` (off).
     pub ror: Option<RorOptions>,
     /// Statistical outlier removal. Default on: k = 16, std ratio 2, never
-    /// removing points within 3 × the median mean neighbour distance.
+    /// removing points within 3 × the median mean neighbour distance, nor
+    /// points attached to kept ones.
     pub sor: Option<SorOptions>,
     /// Keeping the plant's connected components. Default on.
     pub component: Option<ComponentOptions>,
@@ -48,6 +49,7 @@ impl Default for CleanOptions {
                 k: 16,
                 std_ratio: 2.0,
                 protect_ratio: Some(3.0),
+                rescue_attached: true,
             }),
             component: Some(ComponentOptions::default()),
         }

@@ -6,15 +6,23 @@
 //! axes (datasets come z-up, y-up or arbitrary) and 200 directions spread
 //! evenly over the sphere, then a finer set around the best — is scored:
 //!
-//! `score = ln(r_all / r_base) + 2 (median height − ½) − ½ offset`
+//! `score = ln(r_all / r_base) + 2 (median height − ½) − ½ offset
+//!          + 3 (alignment − ⅓)`
 //!
 //! with heights normalised to `[0, 1]` over the 1st–99th percentile range,
 //! `r_base` the lateral RMS spread of the lowest 10 %, `r_all` that of the
 //! whole plant, and `offset` the lateral distance of the base from the
-//! plant's centre relative to `r_all` (the stem stands under the canopy).
+//! plant's centre relative to `r_all` (the stem stands under the canopy),
+//! and `alignment = dᵀ T d / tr T` the agreement with the leaves'
+//! orientation: `T` is the planarity-weighted tensor `Σ n nᵀ` of local
+//! surface normals, and leaves mostly face up (the dominant axis of `T` is
+//! within a few degrees of vertical for tomato, chilli, lettuce and
+//! cauliflower; not for maize, whose leaves stand in one vertical plane).
+//! Alignment gives the up *line*; the other terms its *sign*.
 //! The best direction is then refined along the stem: when the lowest 15 %
 //! of the plant is a line (linearity ≥ 0.9) within 35° of it, the up axis
-//! is that line. The confidence grows with the margin between the best
+//! is that line; otherwise, when the dominant normal axis of the leaves is
+//! within 25° of it, that axis. The confidence grows with the margin between the best
 //! score and the best score at least 30° away; rosettes (lettuce) give low
 //! confidence, upright plants with a visible stem high confidence.
 
@@ -23,6 +31,7 @@ use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 
 use crate::geometry::Pca;
+use crate::spatial::SpatialIndex;
 
 /// Result of [`estimate_up_from_shape`].
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -39,6 +48,30 @@ pub struct UpEstimate {
     pub stem_refined: bool,
     /// Human-readable explanation.
     pub notes: Vec<String>,
+}
+
+/// Weight of the leaf-orientation term of the score.
+const ALIGN_WEIGHT: f64 = 3.0;
+
+/// Planarity-weighted `Σ n nᵀ` of local surface normals (16 nearest
+/// neighbours of every point of `pts`).
+fn normal_tensor(pts: &[Point3<f64>]) -> nalgebra::Matrix3<f64> {
+    let idx = SpatialIndex::new(pts);
+    let local: Vec<Option<(Vector3<f64>, f64)>> = idx.map_knn(16, |i, nb| {
+        if nb.len() < 5 {
+            return None;
+        }
+        let mut sel: Vec<&Point3<f64>> = nb.iter().map(|n| &pts[n.index]).collect();
+        sel.push(&pts[i]);
+        let p = Pca::fit(sel)?;
+        Some((p.axes[2], p.planarity()))
+    });
+    local
+        .iter()
+        .flatten()
+        .fold(nalgebra::Matrix3::zeros(), |m, (n, w)| {
+            m + n * n.transpose() * *w
+        })
 }
 
 /// Largest number of points used (an evenly strided subsample).
@@ -74,12 +107,25 @@ pub fn estimate_up_from_shape(points: &[Point3<f64>]) -> Option<UpEstimate> {
     if pca.variances[0].is_nan() || pca.variances[0] <= 0.0 {
         return None;
     }
+    // Leaf orientation: the planarity-weighted tensor of local normals.
+    // Leaves tend to face up, so its dominant axis is close to vertical for
+    // most plants.
+    let tensor = normal_tensor(&pts);
+    let trace = tensor.trace();
+    let align = |d: &Vector3<f64>| {
+        if trace > 0.0 {
+            (d.transpose() * tensor * d)[(0, 0)] / trace
+        } else {
+            1.0 / 3.0
+        }
+    };
+    let dominant = Pca::from_covariance(Point3::origin(), tensor).axes[0];
     let mut cands: Vec<Vector3<f64>> = Vec::new();
     for a in pca
         .axes
         .iter()
         .copied()
-        .chain([Vector3::x(), Vector3::y(), Vector3::z()])
+        .chain([dominant, Vector3::x(), Vector3::y(), Vector3::z()])
     {
         for d in [a, -a] {
             if d.norm() > 0.5 {
@@ -91,7 +137,7 @@ pub fn estimate_up_from_shape(points: &[Point3<f64>]) -> Option<UpEstimate> {
     let score_all = |cands: &[Vector3<f64>]| -> Vec<(f64, Vector3<f64>)> {
         cands
             .par_iter()
-            .filter_map(|d| score(&pts, d).map(|s| (s, *d)))
+            .filter_map(|d| score(&pts, d).map(|s| (s + ALIGN_WEIGHT * (align(d) - 1.0 / 3.0), *d)))
             .collect()
     };
     let mut scored = score_all(&cands);
@@ -131,7 +177,23 @@ pub fn estimate_up_from_shape(points: &[Point3<f64>]) -> Option<UpEstimate> {
             ));
             (s, true)
         }
-        None => (dir, false),
+        None => {
+            // Else the leaves' dominant normal axis, when it agrees.
+            let d = if dominant.dot(&dir) < 0.0 {
+                -dominant
+            } else {
+                dominant
+            };
+            if d.dot(&dir) >= 25f64.to_radians().cos() {
+                notes.push(format!(
+                    "refined along the leaves' dominant normal ({:.1} deg from the best candidate)",
+                    d.dot(&dir).clamp(-1.0, 1.0).acos().to_degrees()
+                ));
+                (d, false)
+            } else {
+                (dir, false)
+            }
+        }
     };
     let margin = if runner.is_finite() {
         best - runner

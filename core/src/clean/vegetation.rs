@@ -4,8 +4,10 @@
 //! define `ExG = 2g − r − b`, `ExR = 1.4r − g` and classify vegetation by
 //! `ExG − ExR = 3g − 2.4r − b > 0`. Here the threshold is chosen
 //! automatically by Otsu's method on the histogram of `ExG − ExR`, and the
-//! mask is only declared *usable* when the histogram is clearly bimodal
-//! with one class on each side of Meyer & Neto's zero (soil/pot vs. plant).
+//! mask is only declared *usable* when the histogram is clearly bimodal —
+//! a valley at most half as high as the lower of the two peaks around the
+//! threshold — with one class on each side of Meyer & Neto's zero
+//! (soil/pot vs. plant).
 //! Otherwise (a single mode, an already all-vegetation cloud, or a
 //! non-green plant) the mask is reported as unusable and the pipeline keeps
 //! every point.
@@ -48,9 +50,13 @@ pub struct VegetationOptions {
     /// vegetation); must be in `[-2.4, 3]`. Default `None`.
     pub threshold: Option<f32>,
     /// Smallest Otsu effectiveness `η = σ²_between / σ²_total` in `(0, 1)`
-    /// for the histogram to count as bimodal (a single Gaussian gives
-    /// 0.64). Default 0.75.
+    /// (a single Gaussian gives 0.64; uniform outlier colours lower it).
+    /// Default 0.5.
     pub min_effectiveness: f64,
+    /// Largest ratio of the histogram's valley (between the two peaks on
+    /// either side of the threshold, smoothed) to the lower peak, in
+    /// `(0, 1]`, for the histogram to count as bimodal. Default 0.5.
+    pub max_valley_ratio: f64,
     /// Smallest fraction of points in each class. Default 0.01.
     pub min_class_fraction: f64,
 }
@@ -60,7 +66,8 @@ impl Default for VegetationOptions {
         VegetationOptions {
             mode: VegetationMode::Auto,
             threshold: None,
-            min_effectiveness: 0.75,
+            min_effectiveness: 0.5,
+            max_valley_ratio: 0.5,
             min_class_fraction: 0.01,
         }
     }
@@ -81,6 +88,12 @@ impl VegetationOptions {
             return Err(Error::option(
                 "vegetation.min_effectiveness",
                 format!("must be in (0, 1), got {}", self.min_effectiveness),
+            ));
+        }
+        if !(self.max_valley_ratio > 0.0 && self.max_valley_ratio <= 1.0) {
+            return Err(Error::option(
+                "vegetation.max_valley_ratio",
+                format!("must be in (0, 1], got {}", self.max_valley_ratio),
             ));
         }
         if !(0.0..0.5).contains(&self.min_class_fraction) {
@@ -163,6 +176,54 @@ pub fn otsu(values: &[f32]) -> Option<(f32, f64)> {
     Some((thr as f32, eff))
 }
 
+/// Depth of the valley of the histogram of `values` around `threshold`:
+/// the lowest (smoothed) bin between the highest bin below and the highest
+/// bin above the threshold, divided by the lower of those two peaks (1 for
+/// a single mode split in two, near 0 for well-separated modes).
+pub fn valley_ratio(values: &[f32], threshold: f32) -> f64 {
+    let (lo, hi) = values
+        .iter()
+        .filter(|v| v.is_finite())
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    if hi.is_nan() || lo.is_nan() || hi <= lo {
+        return 1.0;
+    }
+    const BINS: usize = 128;
+    let w = (hi - lo) as f64 / BINS as f64;
+    let mut hist = [0.0f64; BINS];
+    for &v in values.iter().filter(|v| v.is_finite()) {
+        hist[(((v - lo) as f64 / w) as usize).min(BINS - 1)] += 1.0;
+    }
+    // 5-bin moving average.
+    let smooth: Vec<f64> = (0..BINS)
+        .map(|b| {
+            let (a, z) = (b.saturating_sub(2), (b + 2).min(BINS - 1));
+            hist[a..=z].iter().sum::<f64>() / (z - a + 1) as f64
+        })
+        .collect();
+    let t = ((((threshold - lo) as f64) / w) as usize).min(BINS - 1);
+    let argmax = |r: std::ops::Range<usize>| {
+        r.clone()
+            .max_by(|&a, &b| smooth[a].total_cmp(&smooth[b]))
+            .unwrap_or(r.start)
+    };
+    if t == 0 || t >= BINS - 1 {
+        return 1.0;
+    }
+    let (pl, ph) = (argmax(0..t), argmax(t..BINS));
+    let peak = smooth[pl].min(smooth[ph]);
+    if peak <= 0.0 || ph <= pl {
+        return 1.0;
+    }
+    let valley = smooth[pl..=ph]
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
+    (valley / peak).clamp(0.0, 1.0)
+}
+
 /// Classifies colours into vegetation / non-vegetation and decides whether
 /// the split is trustworthy (see the [module docs](self)).
 pub fn vegetation_mask(colors: &[[f32; 3]], opts: &VegetationOptions) -> Result<VegetationMask> {
@@ -193,9 +254,15 @@ pub fn vegetation_mask(colors: &[[f32; 3]], opts: &VegetationOptions) -> Result<
         }
     };
     let (m_low, m_high) = (class_mean(false), class_mean(true));
+    let valley = if fixed {
+        0.0
+    } else {
+        valley_ratio(&exgr, threshold)
+    };
     report.param("threshold", threshold as f64);
     if !fixed {
         report.param("otsu_effectiveness", effectiveness);
+        report.param("valley_ratio", valley);
     }
     report.param("vegetation_fraction", vegetation_fraction);
     report.param(
@@ -231,6 +298,12 @@ pub fn vegetation_mask(colors: &[[f32; 3]], opts: &VegetationOptions) -> Result<
             opts.min_effectiveness
         ));
         false
+    } else if valley > opts.max_valley_ratio {
+        report.note(format!(
+            "colour histogram not bimodal (valley {valley:.2} of the lower peak > {}): colour not used",
+            opts.max_valley_ratio
+        ));
+        false
     } else if !(m_low < 0.0 && m_high > 0.0) {
         report.note(format!(
             "the two colour classes (mean ExG-ExR {m_low:.3} and {m_high:.3}) are not \
@@ -239,7 +312,8 @@ pub fn vegetation_mask(colors: &[[f32; 3]], opts: &VegetationOptions) -> Result<
         false
     } else {
         report.note(format!(
-            "bimodal colours: Otsu threshold ExG-ExR > {threshold:.3} (effectiveness {effectiveness:.3})"
+            "bimodal colours: Otsu threshold ExG-ExR > {threshold:.3} (effectiveness \
+             {effectiveness:.3}, valley {valley:.2})"
         ));
         true
     };
@@ -255,8 +329,10 @@ pub fn vegetation_mask(colors: &[[f32; 3]], opts: &VegetationOptions) -> Result<
 
 /// Top of the *pot zone*: walking up from the ground in slabs of
 /// `slab` thickness, the zone continues while slabs hold a substantial share
-/// of non-vegetation points (≥ 20 %, allowing gaps of two slabs), and never
-/// goes above half of the plant height. `heights` are heights above the
+/// of non-vegetation points (≥ 20 %, or at least half the median count of
+/// the zone's slabs so far — a pot wall under overhanging leaves), allowing
+/// gaps of two slabs, and never goes above 80 % of the plant height
+/// (a short rosette may sit in a pot taller than itself). `heights` are heights above the
 /// ground of the points, `is_vegetation` their colour class.
 pub fn pot_zone_top(heights: &[f64], is_vegetation: &[bool], slab: f64) -> f64 {
     let hmax = heights
@@ -267,7 +343,7 @@ pub fn pot_zone_top(heights: &[f64], is_vegetation: &[bool], slab: f64) -> f64 {
     if slab.is_nan() || slab <= 0.0 || hmax <= 0.0 {
         return 0.0;
     }
-    let cap = 0.5 * hmax;
+    let cap = 0.8 * hmax;
     let nslab = ((cap / slab).ceil() as usize).clamp(1, 10_000);
     let mut total = vec![0usize; nslab];
     let mut other = vec![0usize; nslab];
@@ -287,11 +363,23 @@ pub fn pot_zone_top(heights: &[f64], is_vegetation: &[bool], slab: f64) -> f64 {
     let mut gap = 0;
     // Empty slabs at the bottom (removed with the ground) do not count.
     let first = total.iter().position(|&t| t > 0).unwrap_or(nslab);
+    // Non-vegetation counts of the slabs in the zone so far: a pot wall
+    // gives about the same count per slab up to its rim, even where leaves
+    // hanging over it outnumber it.
+    let mut zone_counts: Vec<usize> = Vec::new();
     for s in first..nslab {
-        let pot_like = other[s] >= 10 && other[s] * 5 >= total[s];
+        let typical = if zone_counts.is_empty() {
+            usize::MAX
+        } else {
+            let mut z = zone_counts.clone();
+            let mid = z.len() / 2;
+            *z.select_nth_unstable(mid).1
+        };
+        let pot_like = other[s] >= 10 && (other[s] * 5 >= total[s] || other[s] * 2 >= typical);
         if pot_like {
             top = (s + 1) as f64 * slab;
             gap = 0;
+            zone_counts.push(other[s]);
         } else {
             gap += 1;
             if gap > 2 {
@@ -359,6 +447,27 @@ mod tests {
             ..Default::default()
         };
         assert!(vegetation_mask(&green, &bad).is_err());
+    }
+
+    #[test]
+    fn valley_test_tells_one_mode_from_two() {
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let one: Vec<f32> = (0..20_000)
+            .map(|_| Normal::new(0.3f32, 0.2).unwrap().sample(&mut rng))
+            .collect();
+        let (t, _) = otsu(&one).unwrap();
+        assert!(valley_ratio(&one, t) > 0.8);
+        let mut two: Vec<f32> = (0..12_000)
+            .map(|_| Normal::new(-0.3f32, 0.1).unwrap().sample(&mut rng))
+            .collect();
+        two.extend((0..8_000).map(|_| Normal::new(0.6f32, 0.15).unwrap().sample(&mut rng)));
+        // Plus 15 % uniform "outlier" colours, which lower Otsu's η.
+        two.extend((0..3_000).map(|_| rng.random_range(-2.4f32..3.0)));
+        let (t, eff) = otsu(&two).unwrap();
+        assert!(t > -0.2 && t < 0.4, "{t}");
+        assert!(eff < 0.75, "{eff}");
+        assert!(valley_ratio(&two, t) < 0.2);
     }
 
     #[test]
