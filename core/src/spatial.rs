@@ -945,29 +945,39 @@ impl SpatialIndex {
             None
         };
         if let Some(grid) = &grid {
+            // Every adjacent pair lies in one cell or in two neighbouring
+            // cells: visit each cell with itself and its 13 "forward"
+            // neighbours, so every cell pair is examined exactly once and
+            // no candidate list is built.
             let r2 = r * r;
+            let unique = &self.unique;
+            let link = |a: &[u32], b: Option<&[u32]>| {
+                for (k, &u) in a.iter().enumerate() {
+                    if !active[u as usize] {
+                        continue;
+                    }
+                    let q = unique[u as usize];
+                    let others = match b {
+                        Some(b) => b,
+                        None => &a[k + 1..],
+                    };
+                    for &v in others {
+                        let p = unique[v as usize];
+                        let d2 =
+                            (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2);
+                        if d2 <= r2 && active[v as usize] {
+                            uf_union(&parent, u, v);
+                        }
+                    }
+                }
+            };
             grid.task_ranges(CHUNK)
                 .into_par_iter()
                 .for_each(|(c0, c1)| {
-                    let mut cands = Vec::new();
                     for c in c0..c1 {
-                        grid.block(c, &self.unique, &mut cands);
-                        for &u in grid.members(c) {
-                            if !active[u as usize] {
-                                continue;
-                            }
-                            let q = self.unique[u as usize];
-                            for &(v, p) in &cands {
-                                if v > u && active[v as usize] {
-                                    let d2 = (p[0] - q[0]).powi(2)
-                                        + (p[1] - q[1]).powi(2)
-                                        + (p[2] - q[2]).powi(2);
-                                    if d2 <= r2 {
-                                        uf_union(&parent, u, v);
-                                    }
-                                }
-                            }
-                        }
+                        let mc = grid.members(c);
+                        link(mc, None);
+                        grid.for_each_forward_cell(c, |cc| link(mc, Some(grid.members(cc))));
                     }
                 });
         } else if r >= 0.0 {
@@ -1135,6 +1145,26 @@ impl Grid {
         for dz in 0..3 {
             for dy in 0..3 {
                 for dx in 0..3 {
+                    let key = morton3([x + dx - 1, y + dy - 1, z + dz - 1]);
+                    if let Some(&cc) = self.lookup.get(&key) {
+                        f(cc as usize);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Cell numbers of the occupied cells among the 13 neighbours of `c`
+    /// that come after it in (z, y, x) lexicographic offset order: over all
+    /// cells, every pair of neighbouring cells is visited exactly once.
+    fn for_each_forward_cell(&self, c: usize, mut f: impl FnMut(usize)) {
+        let [x, y, z] = self.coords[c];
+        for dz in 0..3u32 {
+            for dy in 0..3u32 {
+                for dx in 0..3u32 {
+                    if (dz, dy, dx) <= (1, 1, 1) {
+                        continue;
+                    }
                     let key = morton3([x + dx - 1, y + dy - 1, z + dz - 1]);
                     if let Some(&cc) = self.lookup.get(&key) {
                         f(cc as usize);

@@ -38,8 +38,9 @@
 //!
 //! # Speed
 //!
-//! Index build + components + mapping: about 0.6 s for a million points on
-//! two cores (`cargo bench -p plantscan-core --bench segment`).
+//! Index build + components + mapping: about 1.1 CPU-seconds per million
+//! points, i.e. about 0.6 s on two idle cores (`cargo bench -p
+//! plantscan-core --bench segment`; numbers in `bench/README.md`).
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -384,12 +385,7 @@ fn leaf_geometry(
         .into_par_iter()
         .map(|id| {
             let pts = &leaf_points[id];
-            let stipule = pts
-                .par_iter()
-                .with_min_len(1024)
-                .filter_map(|&i| stem_index.nearest(&points[i]).map(|nb| (nb.distance, i)))
-                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
-                .map(|(_, i)| points[i]);
+            let stipule = nearest_to(points, pts, &stem_index).map(|i| points[i]);
             let apex = stipule.and_then(|s| {
                 pts.iter()
                     .map(|&i| ((points[i] - s).norm_squared(), i))
@@ -404,6 +400,65 @@ fn leaf_geometry(
             }
         })
         .collect()
+}
+
+/// The point of `pts` nearest to the indexed set (ties: smaller index),
+/// exactly, without querying every point: points are bucketed in a coarse
+/// grid (16 cells across the bounding box); a cell whose centre is at
+/// distance `d` from the set holds no point closer than `d − half diagonal`,
+/// so cells are visited by that bound and the search stops once the bound
+/// exceeds the best distance found.
+fn nearest_to(points: &[Point3<f64>], pts: &[usize], index: &SpatialIndex) -> Option<usize> {
+    let first = *pts.first()?;
+    let (mut lo, mut hi) = (points[first], points[first]);
+    for &i in pts {
+        lo = lo.inf(&points[i]);
+        hi = hi.sup(&points[i]);
+    }
+    let cell = (hi - lo).norm() / 16.0;
+    let mut best = (f64::INFINITY, usize::MAX);
+    let consider = |i: usize, best: &mut (f64, usize)| {
+        if let Some(nb) = index.nearest(&points[i]) {
+            if nb.distance < best.0 || (nb.distance == best.0 && i < best.1) {
+                *best = (nb.distance, i);
+            }
+        }
+    };
+    if !(cell.is_finite() && cell > 0.0) || pts.len() < 64 {
+        for &i in pts {
+            consider(i, &mut best);
+        }
+        return (best.1 != usize::MAX).then_some(best.1);
+    }
+    let key = |p: &Point3<f64>| -> [i64; 3] {
+        std::array::from_fn(|k| ((p[k] - lo[k]) / cell).floor() as i64)
+    };
+    let mut cells: std::collections::HashMap<[i64; 3], Vec<usize>> = Default::default();
+    for &i in pts {
+        cells.entry(key(&points[i])).or_default().push(i);
+    }
+    let half = 0.5 * cell * 3f64.sqrt();
+    let mut order: Vec<(f64, [i64; 3])> = cells
+        .keys()
+        .filter_map(|k| {
+            let c = Point3::new(
+                lo.x + (k[0] as f64 + 0.5) * cell,
+                lo.y + (k[1] as f64 + 0.5) * cell,
+                lo.z + (k[2] as f64 + 0.5) * cell,
+            );
+            index.nearest(&c).map(|nb| (nb.distance - half, *k))
+        })
+        .collect();
+    order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    for (bound, k) in order {
+        if bound > best.0 {
+            break;
+        }
+        for &i in &cells[&k] {
+            consider(i, &mut best);
+        }
+    }
+    (best.1 != usize::MAX).then_some(best.1)
 }
 
 #[cfg(test)]
@@ -452,6 +507,36 @@ mod tests {
         let b = segment(&pts, &o).unwrap();
         assert_eq!(b.organ[0], ORGAN_LEAF);
         assert_eq!(b.organ[20], ORGAN_STEM);
+    }
+
+    #[test]
+    fn pruned_stipule_search_is_exact() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        for trial in 0..20 {
+            let stem: Vec<Point3<f64>> = (0..300)
+                .map(|i| Point3::new(rng.random::<f64>() * 0.1, 0.0, i as f64 * 0.01))
+                .collect();
+            let off = 0.5 + trial as f64 * 0.1;
+            let leaf: Vec<Point3<f64>> = (0..2000)
+                .map(|_| {
+                    Point3::new(
+                        off + rng.random::<f64>(),
+                        rng.random::<f64>() - 0.5,
+                        rng.random::<f64>() * 3.0,
+                    )
+                })
+                .collect();
+            let index = SpatialIndex::new(&stem);
+            let ids: Vec<usize> = (0..leaf.len()).collect();
+            let want = ids
+                .iter()
+                .map(|&i| (index.nearest(&leaf[i]).unwrap().distance, i))
+                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+                .unwrap()
+                .1;
+            assert_eq!(nearest_to(&leaf, &ids, &index), Some(want));
+        }
     }
 
     #[test]
