@@ -30,12 +30,12 @@ pub struct ComponentOptions {
     /// 0.2 % of their points, 5 × practically never.
     pub radius: Length,
     /// Components within this distance of the kept set are kept. Default
-    /// `Auto(15.0)`.
+    /// `Auto(30.0)` (an occlusion hole can cut a blade off its petiole).
     pub keep_near: Length,
     /// Smallest near component kept, in points. Default 5.
     pub min_near_points: usize,
     /// Components of at least this fraction of the largest are always kept.
-    /// Default 0.2.
+    /// Default 0.05.
     pub keep_large_fraction: f64,
 }
 
@@ -43,9 +43,9 @@ impl Default for ComponentOptions {
     fn default() -> Self {
         ComponentOptions {
             radius: Length::Auto(5.0),
-            keep_near: Length::Auto(15.0),
+            keep_near: Length::Auto(30.0),
             min_near_points: 5,
-            keep_large_fraction: 0.2,
+            keep_large_fraction: 0.05,
         }
     }
 }
