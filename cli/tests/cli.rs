@@ -126,9 +126,18 @@ fn demo_runs_and_reports() {
     // The README's demo as shipped (seed 7): one of its tomato blades is cut
     // off its petiole by an occlusion hole, which cleaning must keep.
     let v = json(&plantscan(&["--json", "demo"]));
-    assert!(v["clean"]["plant_points_kept_pct"].as_f64().unwrap() >= 99.0, "{v}");
-    assert!(v["clean"]["background_removed_pct"].as_f64().unwrap() >= 99.0, "{v}");
-    assert!(v["clean"]["outliers_removed_pct"].as_f64().unwrap() >= 95.0, "{v}");
+    assert!(
+        v["clean"]["plant_points_kept_pct"].as_f64().unwrap() >= 99.0,
+        "{v}"
+    );
+    assert!(
+        v["clean"]["background_removed_pct"].as_f64().unwrap() >= 99.0,
+        "{v}"
+    );
+    assert!(
+        v["clean"]["outliers_removed_pct"].as_f64().unwrap() >= 95.0,
+        "{v}"
+    );
     assert!(v["truth"]["leaf_count"].as_u64().unwrap() > 0);
 }
 
