@@ -307,6 +307,35 @@ fn errors_and_degenerate_inputs() {
         Err(Error::InvalidInput(m)) => assert!(m.contains("no plant"), "{m}"),
         other => panic!("expected an error, got {:?}", other.map(|c| c.report)),
     }
+    // Tiny and degenerate clouds never panic: lines, planes, few points.
+    let mut seed = 12345u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for n in [2usize, 3, 4, 5, 8, 20, 100, 1000] {
+        for kind in 0..4 {
+            let pts: Vec<_> = (0..n)
+                .map(|i| {
+                    let (a, b, c) = (rnd(), rnd(), rnd());
+                    match kind {
+                        0 => [a, b, c],
+                        1 => [a, 0.0, 0.0],            // a line
+                        2 => [a, b, 1.0],              // a plane
+                        _ => [(i % 3) as f64, 0.0, c], // duplicates in x
+                    }
+                    .into()
+                })
+                .collect();
+            let mut cloud = PointCloud::from_positions(pts);
+            if kind == 2 {
+                cloud.colors = Some(vec![[0.4, 0.3, 0.2]; n]);
+            }
+            let _ = clean(&cloud, &o);
+        }
+    }
     // Bad options.
     let bad = CleanOptions {
         up: Some([0.0; 3].into()),

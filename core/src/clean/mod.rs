@@ -34,13 +34,26 @@
 //!    without touching brownish plant parts higher up. Skipped (and
 //!    reported) when colours are absent, not bimodal, or already all
 //!    vegetation.
-//! 5. **Statistical outliers** ([`outliers`]): PCL/Open3D-style SOR with a
-//!    safety floor so that dense plant points are never removed.
+//! 5. **Statistical outliers** ([`outliers`]): PCL/Open3D-style SOR
+//!    (k = 16, std ratio 2) on the remaining points, which never removes a
+//!    point whose mean neighbour distance is within 3 × the median, nor a
+//!    point attached to kept points (thin petiole tips).
 //! 6. **Plant component** ([`component`]): connected components of a radius
-//!    graph; the largest is the plant, and nearby or large components are
-//!    kept too (losing a leaf is worse than keeping a stray point).
+//!    graph (`Auto(5.0)`); the largest is the plant, and nearby or large
+//!    components are kept too (losing a leaf is worse than keeping a stray
+//!    point).
 //! 7. **Up axis**: [`CleanOptions::up`] if given; else the ground normal;
 //!    else estimated from the plant's shape ([`up`]), with a confidence.
+//!
+//! `Auto` lengths of the ground and voxel steps refer to the spacing of the
+//! input; those of the outlier and component steps to the spacing of the
+//! points left after ground and colour removal (both are reported), since
+//! ground and plant are often sampled at different densities.
+//!
+//! Not handled: without colours a pot is not removed (it is attached to the
+//! plant through the soil; the report says so), and the shape-based up axis
+//! is unreliable for plants whose leaves do not face up (maize: its
+//! confidence is then low).
 //!
 //! Radius outlier removal ([`outliers::radius_outlier_mask`]) and voxel
 //! down-sampling ([`voxel::voxel_downsample`]) are available as separate

@@ -113,7 +113,9 @@ pub struct CleanReport {
     pub up: Vector3<f64>,
     /// Where `up` comes from.
     pub up_source: UpSource,
-    /// Confidence in `up`, in `[0, 1]`.
+    /// Confidence in `up`, in `[0, 1]`: 1 for an override, 0.95 for an
+    /// accepted ground plane, the shape estimate's own confidence otherwise
+    /// (below 0.5: treat as a guess).
     pub up_confidence: f64,
     /// The ground plane (normal = up toward the plant), if one was found.
     pub ground: Option<Plane>,
