@@ -37,6 +37,18 @@ fn bench(c: &mut Criterion) {
     g.bench_function("pipeline", |b| {
         b.iter(|| clean(black_box(cloud), &CleanOptions::default()).unwrap())
     });
+    // A smaller ground, so that most points are plant and pot.
+    let heavy = build_scene(&SceneOptions {
+        points: 950_000,
+        ground_half_size: 0.15,
+        outlier_fraction: 50_000.0 / 950_000.0,
+        frame: Frame::random(7, 0.01),
+        ..Default::default()
+    });
+    g.bench_function("pipeline_plant_heavy", |b| {
+        b.iter(|| clean(black_box(&heavy.cloud), &CleanOptions::default()).unwrap())
+    });
+    drop(heavy);
     let index = SpatialIndex::new(&cloud.positions);
     let spacing = index.spacing_stats_sampled(20_000).median;
     g.bench_function("ground_detection", |b| {
