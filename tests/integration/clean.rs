@@ -429,6 +429,7 @@ mod on_synthetic_plants {
                 let mut o = SynthOptions::preset(sp, 0.7).with_seed(100 + i as u64);
                 o.target_points = Some(60_000);
                 o.outliers = 0.03;
+                o.holes = 4;
                 o.pot = pot;
                 o.transform = Some(if pot {
                     Similarity::random(7 + i as u64)
