@@ -6,7 +6,11 @@
 //! cargo run --release -p plantscan-core --example seg_eval_auto -- \
 //!     [--points 150000] [--seeds 1,2,3] [--stages 0.3,0.8] [--species maize,...]
 //!     [--holes 6] [--frame none|random|yup|small|large] [--clean]
+//!     [--dump DIR]
 //! ```
+//!
+//! `--dump DIR` writes `DIR/<species>-<stage>-<seed>.csv` (x, y, z, true
+//! organ, true leaf, predicted organ, predicted leaf) for viewing.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -84,6 +88,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 if let Some(b) = get("--bin").and_then(|s| s.parse().ok()) {
                     ao.bin_width = b;
                 }
+                if let Some(b) = get("--apex").and_then(|s| s.parse().ok()) {
+                    ao.apex_max = b;
+                }
+                if let Some(b) = get("--crumb").and_then(|s| s.parse().ok()) {
+                    ao.min_leaf_fraction = b;
+                }
+                if let Some(b) = get("--split").and_then(|s| s.parse().ok()) {
+                    ao.split_ratio = b;
+                }
                 if give_up {
                     ao.up = Some(plant.truth.frame.up);
                 }
@@ -133,6 +146,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     dt,
                     up_err
                 );
+                if let Some(dir) = get("--dump") {
+                    use std::io::Write;
+                    std::fs::create_dir_all(&dir)?;
+                    let f = std::fs::File::create(format!("{dir}/{sp}-{stage}-{seed}.csv"))?;
+                    let mut w = std::io::BufWriter::new(f);
+                    writeln!(w, "x,y,z,t_organ,t_leaf,organ,leaf")?;
+                    for i in 0..cloud.len() {
+                        let p = cloud.positions[i];
+                        writeln!(
+                            w,
+                            "{},{},{},{},{},{},{}",
+                            p.x, p.y, p.z, t_organ[i], t_leaf[i], seg.organ[i], seg.leaf[i]
+                        )?;
+                    }
+                }
                 if verbose {
                     let mut cont: BTreeMap<i64, BTreeMap<i64, usize>> = BTreeMap::new();
                     for (t, p) in truth.iter().zip(&pred) {

@@ -60,10 +60,10 @@ fn check_consistency(s: &Segmentation, n: usize) {
 #[test]
 fn accuracy_per_species_with_known_up() {
     let cases = [
-        (Species::Tomato, 0.8, 0.9, 0.95),
-        (Species::Chilli, 0.8, 0.85, 0.93),
-        (Species::Cauliflower, 0.3, 0.85, 0.93),
-        (Species::Maize, 0.3, 0.7, 0.9),
+        (Species::Tomato, 0.8, 0.94, 0.97),
+        (Species::Chilli, 0.8, 0.93, 0.97),
+        (Species::Cauliflower, 0.3, 0.92, 0.95),
+        (Species::Maize, 0.3, 0.8, 0.95),
         (Species::Lettuce, 0.8, 0.35, 0.85),
     ];
     for (sp, stage, min_ari, min_organ) in cases {
@@ -117,13 +117,12 @@ fn invariant_under_similarity_and_y_up() {
         results.push((ari, organ, s.leaf_count()));
     }
     let (a0, o0, n0) = results[0];
-    assert!(a0 >= 0.9, "identity frame ARI {a0:.3}");
+    assert!(a0 >= 0.95, "identity frame ARI {a0:.3}");
     for &(a, o, n) in &results[1..] {
-        // Measured: 0.930 (identity, random frame, y-up) vs 0.966 (x0.01,
-        // x100) since the shape-based up estimator changed (up error ~3 deg);
-        // auto's discrete branch decisions are that sensitive. Open work in
-        // the segmentation issue; this guards against larger regressions.
-        assert!((a - a0).abs() <= 0.05, "ARI {a:.3} vs {a0:.3}");
+        // Measured: 0.980 (identity, x0.01, x100) vs 0.985 (random frame,
+        // y-up): the shape-based up estimate differs by ~0.3 deg between
+        // frames and auto's discrete branch decisions follow it.
+        assert!((a - a0).abs() <= 0.02, "ARI {a:.3} vs {a0:.3}");
         assert!((o - o0).abs() <= 0.02, "organ {o:.3} vs {o0:.3}");
         assert!(n.abs_diff(n0) <= 1, "leaf count {n} vs {n0}");
     }

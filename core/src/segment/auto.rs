@@ -60,6 +60,17 @@ pub struct AutoOptions {
     pub min_branch_bins: f64,
     /// Smallest branch kept, in working points. Default 25.
     pub min_branch_points: usize,
+    /// A leaf branch is split at a junction when at least two children are
+    /// longer (geodesically) than this many times the width where they part
+    /// (and than the stem diameter). Default 4.
+    pub split_ratio: f64,
+    /// Longest stem tip past the highest junction, in stem diameters; a
+    /// longer tip is the top leaf. Default 3.
+    pub apex_max: f64,
+    /// Leaves with fewer points than this fraction of the median leaf are
+    /// fragments and join their best-connected neighbour. Default 0.1
+    /// (the smallest true leaf of the synthetic set is 17 % of the median).
+    pub min_leaf_fraction: f64,
 }
 
 impl Default for AutoOptions {
@@ -71,6 +82,9 @@ impl Default for AutoOptions {
             bin_width: 3.0,
             min_branch_bins: 4.0,
             min_branch_points: 25,
+            split_ratio: 4.0,
+            apex_max: 3.0,
+            min_leaf_fraction: 0.1,
         }
     }
 }
@@ -109,6 +123,24 @@ impl AutoOptions {
             return Err(Error::option(
                 "min_branch_bins",
                 format!("must be in [0, 1000], got {}", self.min_branch_bins),
+            ));
+        }
+        if !(self.split_ratio.is_finite() && (0.0..=1000.0).contains(&self.split_ratio)) {
+            return Err(Error::option(
+                "split_ratio",
+                format!("must be in [0, 1000], got {}", self.split_ratio),
+            ));
+        }
+        if !(self.apex_max.is_finite() && (0.0..=1000.0).contains(&self.apex_max)) {
+            return Err(Error::option(
+                "apex_max",
+                format!("must be in [0, 1000], got {}", self.apex_max),
+            ));
+        }
+        if !(self.min_leaf_fraction.is_finite() && (0.0..=1.0).contains(&self.min_leaf_fraction)) {
+            return Err(Error::option(
+                "min_leaf_fraction",
+                format!("must be in [0, 1], got {}", self.min_leaf_fraction),
             ));
         }
         if self.min_branch_points > 1_000_000 {
@@ -505,23 +537,158 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         if len.max(sub_len) >= l_min {
             top_leaf_bin = Some(b);
         }
+    } else if tree.children[last as usize].is_empty() && chain.len() > 1 {
+        // The stem ends a little past its highest node (the apex); a chain
+        // tip running on for several stem diameters is the top leaf
+        // continuing the stem's direction.
+        let g0 = tree.g_start[last as usize];
+        let len = tree.sub_end[last as usize] - g0;
+        if len > opts.apex_max * stem_d && len >= l_min {
+            top_leaf_bin = Some(((g0 + 0.5 * stem_d) / delta) as u32);
+        }
     }
     leaf_roots.sort_by(|&a, &b| {
         tree.g_start[a as usize]
             .total_cmp(&tree.g_start[b as usize])
             .then(a.cmp(&b))
     });
-    // The cut remainder and everything beyond it is one more leaf.
-    let top_index = leaf_roots.len() as u32;
-    let mut leaf_of_branch: HashMap<u32, u32> = HashMap::new();
-    for (li, &r) in leaf_roots.iter().enumerate() {
+    // Every leaf subtree is split at junctions whose children are all long
+    // compared with the width where they part (leaves fused at their bases:
+    // the top of a stem, a maize whorl, a rosette centre); short children
+    // (margin lobes, the sides of a notch) stay with their leaf.
+    let mut sub_points: HashMap<u32, u64> = HashMap::new();
+    for &sg in tree.alive.iter().rev() {
+        let own: u64 = slices_of(sg).iter().map(|s| s.count as u64).sum();
+        let kids: u64 = tree.children[sg as usize]
+            .iter()
+            .map(|k| sub_points.get(k).copied().unwrap_or(0))
+            .sum();
+        sub_points.insert(sg, own + kids);
+    }
+    let subtree = |r: u32| -> Vec<u32> {
+        let mut out = Vec::new();
         let mut stack = vec![r];
         while let Some(s) = stack.pop() {
-            leaf_of_branch.insert(s, li as u32);
+            out.push(s);
             stack.extend(tree.children[s as usize].iter().copied());
         }
+        out
+    };
+    let significant = |c: u32| -> bool {
+        let len = tree.sub_end[c as usize] - tree.g_start[c as usize];
+        let p = tree.parent[c as usize];
+        let b0 = slices_of(c).first().map_or(0, |s| s.bin);
+        let w = if p == NONE {
+            0.0
+        } else {
+            slices_of(p)
+                .iter()
+                .rev()
+                .find(|s| s.bin < b0)
+                .or(slices_of(p).last())
+                .map_or(0.0, |s| s.width(delta))
+        };
+        len >= opts.split_ratio * w.max(stem_d)
+            && len >= 2.0 * l_min
+            && sub_points.get(&c).copied().unwrap_or(0) >= 2 * opts.min_branch_points as u64
+    };
+    // Per leaf root: seed groups (one per final leaf) and loose branches
+    // (junctions and short children), assigned to the nearest seed later.
+    let mut groups_of_root: Vec<(Vec<Vec<u32>>, Vec<u32>)> = Vec::new();
+    for &r in &leaf_roots {
+        let mut groups: Vec<Vec<u32>> = Vec::new();
+        let mut loose: Vec<u32> = Vec::new();
+        let mut stack = vec![r];
+        while let Some(b) = stack.pop() {
+            let kids = &tree.children[b as usize];
+            let sig: Vec<u32> = if kids.len() >= 2 {
+                kids.iter().copied().filter(|&c| significant(c)).collect()
+            } else {
+                Vec::new()
+            };
+            if sig.len() < 2 {
+                groups.push(subtree(b));
+                continue;
+            }
+            // Children that keep touching along their length (the two
+            // sides of a hole near the junction) belong together.
+            let mut owner: HashMap<u32, usize> = HashMap::new();
+            for (ci, &c) in sig.iter().enumerate() {
+                for sb in subtree(c) {
+                    owner.insert(sb, ci);
+                }
+            }
+            let mut shared: HashMap<(usize, usize), u32> = HashMap::new();
+            for &(a, b2, n) in &sk.rejoins {
+                let (ra, rb) = (tree.rep[a as usize], tree.rep[b2 as usize]);
+                if let (Some(&i), Some(&j)) = (owner.get(&ra), owner.get(&rb)) {
+                    if i != j {
+                        *shared.entry((i.min(j), i.max(j))).or_insert(0) += n;
+                    }
+                }
+            }
+            let mut uf = graph::UnionFind::new(sig.len());
+            let bins_of = |c: u32| (tree.sub_end[c as usize] - tree.g_start[c as usize]) / delta;
+            for (&(i, j), &n) in &shared {
+                if n >= 3 && n as f64 >= 0.2 * bins_of(sig[i]).min(bins_of(sig[j])) {
+                    uf.union(i as u32, j as u32);
+                }
+            }
+            let mut classes: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+            for (ci, &c) in sig.iter().enumerate() {
+                classes.entry(uf.find(ci as u32)).or_default().push(c);
+            }
+            if classes.len() < 2 {
+                groups.push(subtree(b));
+                continue;
+            }
+            loose.push(b);
+            for &c in kids {
+                if !sig.contains(&c) {
+                    loose.extend(subtree(c));
+                }
+            }
+            for members in classes.into_values() {
+                if members.len() == 1 {
+                    stack.push(members[0]);
+                } else {
+                    groups.push(members.iter().flat_map(|&c| subtree(c)).collect());
+                }
+            }
+        }
+        if groups.len() == 1 {
+            groups[0].append(&mut loose);
+        }
+        groups.sort_by(|a, b| {
+            let ga = a
+                .iter()
+                .map(|&s| tree.g_start[s as usize])
+                .fold(f64::INFINITY, f64::min);
+            let gb = b
+                .iter()
+                .map(|&s| tree.g_start[s as usize])
+                .fold(f64::INFINITY, f64::min);
+            ga.total_cmp(&gb)
+        });
+        groups_of_root.push((groups, loose));
     }
-    let n_leaves = leaf_roots.len() + usize::from(top_leaf_bin.is_some());
+    // Leaf ids in root order, then the cut remainder of the stem (one more leaf).
+    const LOOSE: u32 = u32::MAX;
+    let mut leaf_of_branch: HashMap<u32, (u32, u32)> = HashMap::new(); // branch -> (root index, leaf id or LOOSE)
+    let mut next_id = 1u32;
+    for (ri, (groups, loose)) in groups_of_root.iter().enumerate() {
+        for grp in groups {
+            for &b in grp {
+                leaf_of_branch.insert(b, (ri as u32, next_id));
+            }
+            next_id += 1;
+        }
+        for &b in loose {
+            leaf_of_branch.insert(b, (ri as u32, LOOSE));
+        }
+    }
+    let top_id = next_id;
+    let n_leaves = (next_id - 1) as usize + usize::from(top_leaf_bin.is_some());
     // Petiole: the leading thin slices of each leaf's first branch.
     let mut petiole_end: HashMap<u32, u32> = HashMap::new();
     for &r in &leaf_roots {
@@ -543,6 +710,7 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
     let bin_of = |i: usize| (g[i] / delta) as u32;
     let mut w_organ = vec![ORGAN_NONE; m];
     let mut w_leaf = vec![0u32; m];
+    let mut loose_points: Vec<Vec<u32>> = vec![Vec::new(); leaf_roots.len()];
     for i in 0..m {
         let s = sk.seg_of[i];
         if s == NONE {
@@ -552,20 +720,144 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         if in_chain.contains(&r) {
             if r == last && top_leaf_bin.is_some_and(|b| bin_of(i) >= b) {
                 w_organ[i] = ORGAN_LEAF;
-                w_leaf[i] = top_index + 1;
+                w_leaf[i] = top_id;
             } else {
                 w_organ[i] = ORGAN_STEM;
             }
-        } else if let Some(&li) = leaf_of_branch.get(&r) {
-            let root_b = leaf_roots[li as usize];
+        } else if let Some(&(ri, id)) = leaf_of_branch.get(&r) {
+            let root_b = leaf_roots[ri as usize];
             if r == root_b && petiole_end.get(&r).is_some_and(|&e| bin_of(i) <= e) {
                 w_organ[i] = ORGAN_STEM;
             } else {
                 w_organ[i] = ORGAN_LEAF;
-                w_leaf[i] = li + 1;
+                if id == LOOSE {
+                    w_leaf[i] = LOOSE;
+                    loose_points[ri as usize].push(i as u32);
+                } else {
+                    w_leaf[i] = id;
+                }
             }
         }
     }
+    // Loose points take the leaf of the geodesically nearest seed point of
+    // their own leaf subtree.
+    for (ri, lp) in loose_points.iter().enumerate() {
+        if lp.is_empty() {
+            continue;
+        }
+        let ids: std::collections::HashSet<u32> = groups_of_root[ri]
+            .0
+            .iter()
+            .filter_map(|grp| grp.first().and_then(|b| leaf_of_branch.get(b)).map(|x| x.1))
+            .collect();
+        let seeds: Vec<u32> = (0..m as u32)
+            .filter(|&i| ids.contains(&w_leaf[i as usize]))
+            .collect();
+        let region = |v: usize| w_leaf[v] == LOOSE || ids.contains(&w_leaf[v]);
+        let (d, pred) = graph::dijkstra(&g_graph, &seeds, Some(&region));
+        let mut order: Vec<u32> = lp
+            .iter()
+            .copied()
+            .filter(|&i| d[i as usize].is_finite())
+            .collect();
+        order.sort_by(|&a, &b| d[a as usize].total_cmp(&d[b as usize]));
+        for &i in &order {
+            let p = pred[i as usize];
+            if p != NONE {
+                w_leaf[i as usize] = w_leaf[p as usize];
+            }
+        }
+        // Unreachable loose points (should not happen: they are connected
+        // through their subtree) go to the first leaf of the subtree.
+        let fallback = ids.iter().copied().min().unwrap_or(0);
+        for &i in lp {
+            if w_leaf[i as usize] == LOOSE {
+                w_leaf[i as usize] = fallback;
+            }
+        }
+    }
+    // Crumbs: leaves far smaller than the median leaf (bits of stem surface
+    // between holes, a sliver of a neighbouring leaf) join the label they
+    // share the most graph edges with (stem or leaf); ids are renumbered.
+    let n_leaves = {
+        let mut size = vec![0u64; n_leaves + 1];
+        for i in 0..m {
+            if w_leaf[i] > 0 {
+                size[w_leaf[i] as usize] += ws.counts[i] as u64;
+            }
+        }
+        let mut sorted: Vec<u64> = size[1..].iter().copied().filter(|&c| c > 0).collect();
+        sorted.sort_unstable();
+        let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0) as f64;
+        // Target label per crumb: u32::MAX = stem.
+        let mut target: HashMap<u32, u32> = HashMap::new();
+        for id in 1..=n_leaves as u32 {
+            let c = size[id as usize];
+            if c == 0 || c as f64 >= opts.min_leaf_fraction * median {
+                continue;
+            }
+            let mut votes: HashMap<u32, u32> = HashMap::new();
+            for i in 0..m {
+                if w_leaf[i] != id {
+                    continue;
+                }
+                for (j, _) in g_graph.neighbors(i) {
+                    let key = match (w_organ[j], w_leaf[j]) {
+                        (ORGAN_LEAF, l) if l != id && l > 0 => l,
+                        (ORGAN_STEM, _) => u32::MAX,
+                        _ => continue,
+                    };
+                    *votes.entry(key).or_insert(0) += 1;
+                }
+            }
+            if let Some((&t, _)) = votes
+                .iter()
+                .max_by_key(|(&k, &v)| (v, std::cmp::Reverse(k)))
+            {
+                target.insert(id, t);
+            }
+        }
+        // Follow chains (a crumb voting for another crumb).
+        let resolve = |mut id: u32| -> u32 {
+            for _ in 0..64 {
+                match target.get(&id) {
+                    Some(&t) if t != u32::MAX => id = t,
+                    Some(_) => return u32::MAX,
+                    None => return id,
+                }
+            }
+            id
+        };
+        let mut new_id = vec![0u32; n_leaves + 1];
+        let mut next = 0u32;
+        for id in 1..=n_leaves as u32 {
+            if size[id as usize] > 0 && !target.contains_key(&id) {
+                next += 1;
+                new_id[id as usize] = next;
+            }
+        }
+        for i in 0..m {
+            let l = w_leaf[i];
+            if l == 0 {
+                continue;
+            }
+            let r = resolve(l);
+            if r == u32::MAX || new_id[r as usize] == 0 {
+                w_organ[i] = ORGAN_STEM;
+                w_leaf[i] = 0;
+            } else {
+                w_leaf[i] = new_id[r as usize];
+            }
+        }
+        if !target.is_empty() {
+            notes.push(format!(
+                "{} leaf fragments below {:.0} % of the median leaf merged",
+                target.len(),
+                100.0 * opts.min_leaf_fraction
+            ));
+        }
+        next as usize
+    };
     lap("label", &mut timings);
 
     // 8. Stipule and apex per leaf.

@@ -46,8 +46,11 @@ pub struct Skeleton {
     pub count: Vec<u32>,
     /// All nodes.
     pub nodes: Vec<Node>,
-    /// Pairs of segments that share a bin component.
-    pub rejoins: Vec<(u32, u32)>,
+    /// Pairs of segments that share a bin component, with the number of
+    /// bins in which they do.
+    pub rejoins: Vec<(u32, u32, u32)>,
+    /// Number of bins every segment has points in.
+    pub bins: Vec<u32>,
 }
 
 /// Builds the skeleton from geodesic distances `g` and predecessors.
@@ -78,7 +81,7 @@ pub fn build(
     let mut inh = vec![NONE; n];
     let mut parent = vec![NONE];
     let mut nodes: Vec<Node> = Vec::new();
-    let mut rejoins = Vec::new();
+    let mut rejoin_bins: HashMap<(u32, u32), u32> = HashMap::new();
     let mut local: HashMap<(u32, u32), usize> = HashMap::new();
     let mut start = 0;
     while start < order.len() {
@@ -157,7 +160,8 @@ pub fn build(
             if segs.len() >= 2 && segs.len() <= 8 {
                 for a in 0..segs.len() {
                     for bb in a + 1..segs.len() {
-                        rejoins.push((segs[a], segs[bb]));
+                        let key = (segs[a].min(segs[bb]), segs[a].max(segs[bb]));
+                        *rejoin_bins.entry(key).or_insert(0) += 1;
                     }
                 }
             }
@@ -183,8 +187,15 @@ pub fn build(
             g_end[s] = 0.0;
         }
     }
+    let mut rejoins: Vec<(u32, u32, u32)> = rejoin_bins
+        .into_iter()
+        .map(|((a, b), c)| (a, b, c))
+        .collect();
     rejoins.sort_unstable();
-    rejoins.dedup();
+    let mut bins = vec![0u32; ns];
+    for nd in &nodes {
+        bins[nd.seg as usize] += 1;
+    }
     Skeleton {
         seg_of,
         parent,
@@ -193,6 +204,7 @@ pub fn build(
         count,
         nodes,
         rejoins,
+        bins,
     }
 }
 
@@ -218,6 +230,8 @@ pub struct Tree {
 /// their parent, merges chains, then merges sibling tips that rejoin (the
 /// two sides of a hole).
 pub fn simplify(sk: &Skeleton, l_min: f64, p_min: u32) -> Tree {
+    // Fraction of the shorter branch's bins the two must share.
+    let lasting_fraction = 0.6;
     let ns = sk.parent.len();
     let mut uf = UnionFind::new(ns);
     let mut orig_children: Vec<Vec<u32>> = vec![Vec::new(); ns];
@@ -257,7 +271,7 @@ pub fn simplify(sk: &Skeleton, l_min: f64, p_min: u32) -> Tree {
     // Rejoining sibling tips (both sides of a hole, or of a gap in the
     // sampling) are one branch.
     let mut changed = false;
-    for &(a, b) in &sk.rejoins {
+    for &(a, b, shared) in &sk.rejoins {
         let (ra, rb) = (uf.find(a), uf.find(b));
         if ra == rb {
             continue;
@@ -266,7 +280,13 @@ pub fn simplify(sk: &Skeleton, l_min: f64, p_min: u32) -> Tree {
         if pa == NONE || pa != pb {
             continue;
         }
-        if tree.tips[ra as usize] == 1 && tree.tips[rb as usize] == 1 {
+        // Single tips that touch again, or branches that stay joined over
+        // most of their common length (the two sides of a hole running on
+        // to the tip as one band).
+        let lasting = shared >= 3
+            && shared as f64
+                >= lasting_fraction * sk.bins[a as usize].min(sk.bins[b as usize]) as f64;
+        if (tree.tips[ra as usize] == 1 && tree.tips[rb as usize] == 1) || lasting {
             uf.union(ra, rb);
             changed = true;
         }
