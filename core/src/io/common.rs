@@ -507,7 +507,8 @@ pub(crate) fn positions_from(x: Vec<f64>, y: Vec<f64>, z: Vec<f64>) -> Vec<Point
 
 /// Applies the non-finite policy to a freshly read cloud: under `Drop`, removes
 /// points whose coordinates are NaN or infinite and records them in the
-/// report; under `Refuse`, fails naming the first such point. Returns the map
+/// report; under `Refuse`, fails naming the first such point; under `Keep`,
+/// only records them. Returns the map
 /// from old to new index (`u32::MAX` for dropped points) when something was
 /// dropped.
 pub(crate) fn apply_non_finite(
@@ -532,6 +533,16 @@ pub(crate) fn apply_non_finite(
         ));
     }
     let keep: Vec<bool> = cloud.positions.iter().map(|p| !bad(p)).collect();
+    if policy == NonFinitePolicy::Keep {
+        let kept: Vec<usize> = (0..keep.len()).filter(|&i| !keep[i]).collect();
+        report.warnings.push(format!(
+            "kept {} of {} points with NaN or infinite coordinates (first at index {first})",
+            kept.len(),
+            report.points_in_file
+        ));
+        report.non_finite_indices = kept;
+        return Ok(None);
+    }
     let dropped: Vec<usize> = (0..keep.len()).filter(|&i| !keep[i]).collect();
     let mut remap = vec![u32::MAX; keep.len()];
     let mut next = 0u32;

@@ -32,6 +32,9 @@
 //! * [`NonFinitePolicy::Refuse`] fails with
 //!   [`FormatProblem::NonFinite`],
 //!   naming the first offending point.
+//! * [`NonFinitePolicy::Keep`] keeps them in place (listed in
+//!   [`ReadReport::non_finite_indices`]), for outputs that must keep the
+//!   input's rows (`plantscan segment`).
 //!
 //! Non-finite normals, colours or properties are kept as they are.
 //!
@@ -195,6 +198,13 @@ pub enum NonFinitePolicy {
     Drop,
     /// Fail with [`FormatProblem::NonFinite`].
     Refuse,
+    /// Keep them as they are, with all their attributes, so that point `i`
+    /// of the cloud is row `i` of the file (for outputs that must mirror the
+    /// input row by row). Nothing is dropped: [`ReadReport::dropped_indices`]
+    /// stays empty, [`ReadReport::non_finite_indices`] lists them and a
+    /// warning is added. Every later step must cope with them (the cleaning
+    /// and segmentation pipelines do).
+    Keep,
 }
 
 /// Options for the readers.
@@ -230,6 +240,9 @@ pub struct ReadReport {
     pub dropped_non_finite: usize,
     /// File indices (0-based) of the dropped points, ascending.
     pub dropped_indices: Vec<usize>,
+    /// File indices (0-based) of the points with non-finite coordinates that
+    /// were kept ([`NonFinitePolicy::Keep`]), ascending; empty otherwise.
+    pub non_finite_indices: Vec<usize>,
     /// Number of faces (polygons) the file declares; 0 for formats without
     /// faces.
     pub faces: usize,
@@ -255,6 +268,7 @@ impl ReadReport {
             points_in_file: 0,
             dropped_non_finite: 0,
             dropped_indices: Vec::new(),
+            non_finite_indices: Vec::new(),
             faces: 0,
             triangles: 0,
             dropped_faces: 0,

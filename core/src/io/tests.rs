@@ -619,6 +619,25 @@ fn non_finite_points_are_dropped_or_refused() {
         };
         let msg = assert_format_err(read_mesh(&p, &refuse), FormatProblem::NonFinite, &p);
         assert!(msg.contains("point 1"), "{msg}");
+        // Keep: every row in place with its attributes, faces untouched.
+        let keep = ReadOptions {
+            non_finite: NonFinitePolicy::Keep,
+            ..Default::default()
+        };
+        let (kept, r) = read_mesh(&p, &keep).unwrap();
+        assert_eq!((r.dropped_non_finite, r.dropped_faces), (0, 0));
+        assert!(r.dropped_indices.is_empty());
+        assert_eq!(r.non_finite_indices, vec![1, 4]);
+        assert!(r.warnings.iter().any(|w| w.contains("kept 2")));
+        let v = &kept.vertices;
+        assert_eq!(v.len(), 6);
+        assert!(v.positions[1].x.is_nan() && v.positions[4].z == f64::INFINITY);
+        for i in [0, 2, 3, 5] {
+            assert_eq!(v.positions[i], m.vertices.positions[i]);
+        }
+        assert_eq!(v.colors, m.vertices.colors);
+        assert_eq!(v.properties, m.vertices.properties);
+        assert_eq!(kept.faces, m.faces);
     }
     // Faces that avoid the dropped vertex are re-indexed.
     let mut m = full_mesh(5, ColorDepth::U8);
@@ -906,6 +925,14 @@ fn bad_xyz_inputs() {
     }
     let (c, r) = xyz_read("1 2 3\nnan 1 1\n4 5 6\n");
     assert_eq!((c.len(), r.dropped_indices.clone()), (2, vec![1]));
+    let p = write_file(d.path(), "keep.xyz", b"1 2 3\nnan 1 1\n4 5 6\n");
+    let keep = ReadOptions {
+        non_finite: NonFinitePolicy::Keep,
+        ..Default::default()
+    };
+    let (c, r) = read_cloud(&p, &keep).unwrap();
+    assert_eq!((c.len(), r.non_finite_indices.clone()), (3, vec![1]));
+    assert!(c.positions[1].x.is_nan() && c.positions[2].x == 4.0);
 }
 
 #[test]
