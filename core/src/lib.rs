@@ -2,7 +2,9 @@
 //!
 //! Plant phenotyping from 3D point clouds: the data model ([`cloud`]), file
 //! I/O ([`io`]), a spatial index ([`spatial`]), automatic cleaning
-//! ([`clean`]), and synthetic plants with exact ground truth ([`synth`]).
+//! ([`clean`]), segmentation into stem and leaves ([`segment`]) and the
+//! pipeline that chains cleaning and segmentation ([`pipeline`]), metrics
+//! ([`metrics`]), and synthetic plants with exact ground truth ([`synth`]).
 //! See `ARCHITECTURE.md` at the repository root for how the parts fit.
 #![warn(missing_docs)]
 
@@ -12,6 +14,7 @@ pub mod error;
 pub mod geometry;
 pub mod io;
 pub mod metrics;
+pub mod pipeline;
 pub mod segment;
 pub mod spatial;
 pub mod synth;
