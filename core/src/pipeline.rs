@@ -193,7 +193,7 @@ pub struct PointCounts {
     /// Input points with NaN or infinite coordinates (organ 0).
     pub non_finite: usize,
     /// Points given to the segmenter (after cleaning; without cleaning,
-    /// the finite input points).
+    /// the finite input points; with voxel down-sampling, voxels).
     pub segmented: usize,
     /// Input points removed by cleaning (organ 0).
     pub removed_by_cleaning: usize,
@@ -201,7 +201,8 @@ pub struct PointCounts {
     pub stem: usize,
     /// Input points labelled leaf.
     pub leaf: usize,
-    /// Segmented points the method left unlabelled (organ 0: its noise).
+    /// Input points given to the segmenter that it left unlabelled
+    /// (organ 0: its noise).
     pub noise: usize,
 }
 
@@ -223,6 +224,11 @@ pub struct PipelineResult {
     pub up_origin: UpOrigin,
     /// Point counts.
     pub counts: PointCounts,
+    /// Per input point: whether it was given to the segmenter (finite and,
+    /// with cleaning, kept by it — with voxel down-sampling, in a kept
+    /// voxel).
+    #[serde(skip)]
+    pub segmented_mask: Vec<bool>,
     /// Wall time of each stage (`check`, `clean`, `segment`, `map`,
     /// `total`), seconds.
     pub timings: BTreeMap<String, f64>,
@@ -388,16 +394,29 @@ pub fn segment_cloud(cloud: &PointCloud, opts: &SegmentPipelineOptions) -> Resul
             }
         },
     }
-    let (mut organ, mut leaf) = match &work_index {
-        None => (organ_w, leaf_w),
+    let mask_w: Vec<bool> = match &cleaned {
+        None => vec![true; n_work],
+        Some(c) => match &c.output_of {
+            Some(out_of) => out_of.iter().map(|&o| o != u32::MAX).collect(),
+            None => {
+                let mut m = vec![false; n_work];
+                c.kept.iter().for_each(|&i| m[i] = true);
+                m
+            }
+        },
+    };
+    let (mut organ, mut leaf, segmented_mask) = match &work_index {
+        None => (organ_w, leaf_w, mask_w),
         Some(idx) => {
             let mut organ = vec![ORGAN_NONE; n_in];
             let mut leaf = vec![0u32; n_in];
+            let mut mask = vec![false; n_in];
             for (j, &i) in idx.iter().enumerate() {
                 organ[i] = organ_w[j];
                 leaf[i] = leaf_w[j];
+                mask[i] = mask_w[j];
             }
-            (organ, leaf)
+            (organ, leaf, mask)
         }
     };
     let leaves = renumber(&mut organ, &mut leaf, &seg.leaves, &mut notes);
@@ -406,12 +425,16 @@ pub fn segment_cloud(cloud: &PointCloud, opts: &SegmentPipelineOptions) -> Resul
     let stem = organ.iter().filter(|&&o| o == ORGAN_STEM).count();
     let leaf_pts = organ.iter().filter(|&&o| o == ORGAN_LEAF).count();
     let segmented = seg_cloud.len();
-    let noise = seg.organ.iter().filter(|&&o| o == ORGAN_NONE).count();
+    let noise = organ
+        .iter()
+        .zip(&segmented_mask)
+        .filter(|&(&o, &m)| m && o == ORGAN_NONE)
+        .count();
     let counts = PointCounts {
         input: n_in,
         non_finite: n_in - n_finite,
         segmented,
-        removed_by_cleaning: cleaned.as_ref().map_or(0, |c| n_finite - covered(c)),
+        removed_by_cleaning: n_finite - segmented_mask.iter().filter(|&&m| m).count(),
         stem,
         leaf: leaf_pts,
         noise,
@@ -432,16 +455,9 @@ pub fn segment_cloud(cloud: &PointCloud, opts: &SegmentPipelineOptions) -> Resul
         up,
         up_origin,
         counts,
+        segmented_mask,
         timings,
     })
-}
-
-/// Number of input points of `clean` that have an output point.
-fn covered(c: &Cleaned) -> usize {
-    match &c.output_of {
-        Some(o) => o.iter().filter(|&&v| v != u32::MAX).count(),
-        None => c.kept.len(),
-    }
 }
 
 /// Makes the labels follow the output contract: leaf ids only on leaf
@@ -538,6 +554,12 @@ mod tests {
             c.input,
             c.non_finite + c.removed_by_cleaning + c.stem + c.leaf + c.noise
         );
+        assert_eq!(r.segmented_mask.len(), n);
+        for i in 0..n {
+            if !r.segmented_mask[i] {
+                assert_eq!(s.organ[i], ORGAN_NONE);
+            }
+        }
     }
 
     /// ARI over the plant points (truth: leaf id on blades, 0 on the stem;
