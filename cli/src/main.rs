@@ -23,7 +23,8 @@ use clap::{Parser, Subcommand};
     plantscan demo                                  run everything on a built-in synthetic plant\n  \
     plantscan synth --species maize --out maize/    write a synthetic maize plant with ground truth\n  \
     plantscan info maize/plant.ply                  what is in a cloud\n  \
-    plantscan clean maize/plant.ply --out clean.ply remove ground, pot and outliers\n\n\
+    plantscan clean maize/plant.ply --out clean.ply remove ground, pot and outliers\n  \
+    plantscan segment maize/plant.ply --out seg/    stem and leaves, every point labelled\n\n\
     Exit codes: 0 success, 1 internal error, 2 bad usage or option, 3 unreadable or invalid input,\n\
     4 output refused or not writable.")]
 struct Cli {
@@ -53,6 +54,8 @@ enum Command {
     Synth(commands::synth::Args),
     /// Clean a cloud: ground/pot, outliers, background; keep the plant.
     Clean(commands::clean::Args),
+    /// Segment a cloud into stem and individual leaves (every point labelled).
+    Segment(commands::segment::Args),
     /// Describe a point-cloud file: format, points, attributes, extent, spacing.
     Info(commands::info::Args),
     /// Run the whole pipeline on a built-in synthetic plant; no input needed.
@@ -100,6 +103,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Synth(a) => commands::synth::run(a, g),
         Command::Clean(a) => commands::clean::run(a, g),
+        Command::Segment(a) => commands::segment::run(a, g),
         Command::Info(a) => commands::info::run(a, g),
         Command::Demo(a) => commands::demo::run(a, g),
     };

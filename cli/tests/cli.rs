@@ -201,3 +201,335 @@ fn exit_codes() {
     );
     assert_eq!(plantscan(&["frobnicate"]).status.code(), Some(2));
 }
+
+// ---------------------------------------------------------------------------
+// plantscan segment
+
+use plantscan_core::io::{read_cloud, write_ply_cloud, NonFinitePolicy, ReadOptions, WriteOptions};
+use plantscan_core::{PointCloud, PropertyValues};
+
+/// A synthetic plant written by `plantscan synth` into `dir/plant/`.
+fn synth_plant(dir: &Path, species: &str, points: &str, extra: &[&str]) -> std::path::PathBuf {
+    let out = dir.join("plant");
+    let mut args = vec![
+        "--quiet",
+        "synth",
+        "--species",
+        species,
+        "--points",
+        points,
+        "--seed",
+        "4",
+        "--out",
+        p(&out),
+    ];
+    args.extend_from_slice(extra);
+    ok(&plantscan(&args));
+    out.join("plant.ply")
+}
+
+fn read_all(path: &Path) -> PointCloud {
+    let o = ReadOptions {
+        non_finite: NonFinitePolicy::Keep,
+        ..Default::default()
+    };
+    read_cloud(path, &o).expect("readable output").0
+}
+
+fn ints(c: &PointCloud, name: &str) -> Vec<i64> {
+    let prop = c
+        .property(name)
+        .unwrap_or_else(|| panic!("property {name}"));
+    assert!(
+        matches!(prop.values, PropertyValues::I32(_)),
+        "{name} is an int"
+    );
+    prop.values.to_i64().unwrap()
+}
+
+/// Checks segmented.ply against the input and segmentation.json; returns
+/// (organ, leaf) of every row.
+fn check_segment_output(input: &Path, out: &Path, j: &serde_json::Value) -> (Vec<i64>, Vec<i64>) {
+    let inp = read_all(input);
+    let seg = read_all(&out.join("segmented.ply"));
+    assert_eq!(seg.len(), inp.len(), "every input point is written");
+    for i in 0..inp.len() {
+        let (a, b) = (inp.positions[i], seg.positions[i]);
+        let same = (0..3).all(|k| a[k] == b[k] || (a[k].is_nan() && b[k].is_nan()));
+        assert!(same, "row {i}: {a:?} vs {b:?}");
+    }
+    if let Some(cols) = &inp.colors {
+        let red = seg.property("input_red").expect("input colours kept");
+        for (i, c) in cols.iter().enumerate() {
+            assert_eq!(red.values.get_f64(i), (c[0] * 255.0).round() as f64);
+        }
+    }
+    assert!(seg.colors.is_some(), "display colours");
+    let organ = ints(&seg, "organ");
+    let leaf = ints(&seg, "leaf");
+    let leaves = j["leaves"].as_array().unwrap();
+    assert_eq!(leaves.len() as u64, j["leaf_count"].as_u64().unwrap());
+    for (k, l) in leaves.iter().enumerate() {
+        let id = l["id"].as_i64().unwrap();
+        assert_eq!(id, k as i64 + 1);
+        let n = leaf.iter().filter(|&&x| x == id).count() as u64;
+        assert_eq!(n, l["points"].as_u64().unwrap(), "leaf {id} point count");
+    }
+    for i in 0..organ.len() {
+        assert!((0..=2).contains(&organ[i]));
+        assert_eq!(leaf[i] > 0, organ[i] == 2, "row {i}");
+        assert!(leaf[i] <= leaves.len() as i64);
+    }
+    let pts = &j["points"];
+    assert_eq!(pts["input"].as_u64().unwrap() as usize, inp.len());
+    let count = |o: i64| organ.iter().filter(|&&x| x == o).count() as u64;
+    assert_eq!(pts["stem"].as_u64().unwrap(), count(1));
+    assert_eq!(pts["leaf"].as_u64().unwrap(), count(2));
+    assert_eq!(pts["organ_0"].as_u64().unwrap(), count(0));
+    // The file on disk is what --json printed.
+    let file: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("segmentation.json")).unwrap()).unwrap();
+    assert_eq!(&file, j);
+    (organ, leaf)
+}
+
+#[test]
+fn segment_writes_every_point_in_input_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let cloud = synth_plant(dir.path(), "tomato", "15000", &["--outliers", "0.02"]);
+    let out = dir.path().join("new").join("seg");
+    let j = json(&plantscan(&[
+        "--json",
+        "segment",
+        p(&cloud),
+        "--out",
+        p(&out),
+    ]));
+    assert_eq!(j["method"], "auto");
+    assert_eq!(j["up"]["source"], "ground_plane");
+    assert!(j["clean"]["ground_found"].as_bool().unwrap());
+    let (organ, _) = check_segment_output(&cloud, &out, &j);
+    // The ground (truth organ 0) is labelled 0, the plant mostly not.
+    let truth = read_all(&cloud.with_file_name("truth.ply"));
+    let t = ints(&truth, "organ");
+    let ground: Vec<usize> = (0..t.len()).filter(|&i| t[i] == 0).collect();
+    let zero = ground.iter().filter(|&&i| organ[i] == 0).count();
+    assert!(
+        zero as f64 > 0.99 * ground.len() as f64,
+        "{zero} of {}",
+        ground.len()
+    );
+    let plant: Vec<usize> = (0..t.len()).filter(|&i| t[i] == 1 || t[i] == 2).collect();
+    let agree = plant.iter().filter(|&&i| organ[i] == t[i]).count();
+    assert!(
+        agree as f64 > 0.8 * plant.len() as f64,
+        "organ agreement {agree} of {}",
+        plant.len()
+    );
+    assert!(j["leaf_count"].as_u64().unwrap() > 0);
+
+    // Human summary names the leaf count; a second run replaces the outputs.
+    let text = ok(&plantscan(&["segment", p(&cloud), "--out", p(&out)]));
+    assert!(
+        text.contains(&format!("{} leaves", j["leaf_count"])),
+        "{text}"
+    );
+}
+
+#[test]
+fn segment_every_method() {
+    let dir = tempfile::tempdir().unwrap();
+    let cloud = synth_plant(dir.path(), "chilli", "8000", &["--no-ground"]);
+    for (method, extra) in [
+        ("auto", vec![]),
+        ("euclidean", vec![]),
+        ("euclidean", vec!["--radius", "0.6", "--min-points", "5"]),
+        ("dbscan", vec!["--min-points", "8"]),
+        ("kmeans", vec!["--no-clean"]),
+    ] {
+        let out = dir.path().join(format!("{method}{}", extra.len()));
+        let mut args = vec![
+            "--json",
+            "segment",
+            p(&cloud),
+            "--out",
+            p(&out),
+            "--method",
+            method,
+        ];
+        args.extend_from_slice(&extra);
+        let j = json(&plantscan(&args));
+        assert_eq!(j["method"], method);
+        check_segment_output(&cloud, &out, &j);
+        match (method, extra.len()) {
+            ("euclidean", 0) => assert!(j["parameters"]["radius"].as_f64().unwrap() > 0.0),
+            ("euclidean", _) => {
+                assert_eq!(j["parameters"]["radius"], 0.6);
+                assert_eq!(j["options"]["method"]["options"]["min_points"], 5);
+            }
+            ("dbscan", _) => {
+                assert!(j["parameters"]["eps"].as_f64().unwrap() > 0.0);
+                assert_eq!(j["parameters"]["min_pts"], 8.0);
+            }
+            ("kmeans", _) => assert!(j["clean"].is_null()),
+            _ => {}
+        }
+    }
+}
+
+#[test]
+fn segment_bad_options_are_usage_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let cloud = synth_plant(dir.path(), "maize", "3000", &[]);
+    let out = dir.path().join("seg");
+    for bad in [
+        vec!["--radius", "0.5"],
+        vec!["--method", "kmeans", "--min-points", "3"],
+        vec!["--method", "euclidean", "--radius", "-1"],
+        vec!["--method", "dbscan", "--radius", "0"],
+        vec!["--method", "euclidean", "--min-points", "0"],
+        vec!["--method", "dbscan", "--radius", "nan"],
+        vec!["--method", "spectral"],
+        vec!["--up", "0,0,0"],
+        vec!["--up", "1,2"],
+    ] {
+        let mut args = vec!["segment", p(&cloud), "--out", p(&out)];
+        args.extend_from_slice(&bad);
+        let o = plantscan(&args);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{bad:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    let msg = String::from_utf8_lossy(
+        &plantscan(&["segment", p(&cloud), "--out", p(&out), "--radius", "1"]).stderr,
+    )
+    .into_owned();
+    assert!(msg.contains("radius") && msg.contains("euclidean"), "{msg}");
+    assert_eq!(
+        plantscan(&["segment", p(&cloud)]).status.code(),
+        Some(2),
+        "--out is required"
+    );
+    assert!(!out.exists(), "nothing written on usage errors");
+}
+
+#[test]
+fn segment_bad_inputs_exit_3_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let write = |name: &str, bytes: &[u8]| {
+        let f = d.join(name);
+        std::fs::write(&f, bytes).unwrap();
+        f
+    };
+    let ply = |pts: &[[f64; 3]]| {
+        let mut s = format!(
+            "ply\nformat ascii 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
+            pts.len()
+        );
+        for q in pts {
+            s += &format!("{} {} {}\n", q[0], q[1], q[2]);
+        }
+        s.into_bytes()
+    };
+    let cases = [
+        d.join("missing.ply"),
+        write(
+            "malformed.ply",
+            b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\n1\n",
+        ),
+        write("empty.xyz", b""),
+        write("zero.ply", &ply(&[])),
+        write("one.ply", &ply(&[[1.0, 2.0, 3.0]])),
+        write("same.ply", &ply(&[[1.0, 2.0, 3.0]; 200])),
+        write("allnan.xyz", b"nan 1 2\nnan 2 3\nnan 3 4\nnan 4 5\n"),
+    ];
+    for f in &cases {
+        for extra in [&[][..], &["--no-clean", "--method", "euclidean"][..]] {
+            let out = d.join("seg");
+            let mut args = vec!["segment", p(f), "--out", p(&out)];
+            args.extend_from_slice(extra);
+            let o = plantscan(&args);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(3), "{}: {err}", f.display());
+            let name = f.file_name().unwrap().to_str().unwrap();
+            assert!(err.contains(name), "message names {name}: {err}");
+            assert!(!out.join("segmented.ply").exists());
+        }
+    }
+}
+
+#[test]
+fn segment_never_writes_over_its_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let cloud = synth_plant(dir.path(), "chilli", "4000", &[]);
+    let folder = cloud.parent().unwrap().to_path_buf();
+    for name in ["segmented.ply", "segmentation.json"] {
+        let input = folder.join(name);
+        std::fs::copy(&cloud, &input).unwrap();
+        let before = std::fs::read(&input).unwrap();
+        // The input has the name of one of the outputs, in the output folder.
+        let o = plantscan(&["segment", p(&input), "--out", p(&folder)]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(4), "{name}: {err}");
+        assert!(err.contains(name), "{err}");
+        assert_eq!(std::fs::read(&input).unwrap(), before, "{name} untouched");
+        std::fs::remove_file(&input).unwrap();
+    }
+    assert!(!folder.join("segmented.ply").exists());
+    // Through a symlinked folder too.
+    #[cfg(unix)]
+    {
+        let input = folder.join("segmented.ply");
+        std::fs::copy(&cloud, &input).unwrap();
+        let before = std::fs::read(&input).unwrap();
+        let link = dir.path().join("link");
+        std::os::unix::fs::symlink(&folder, &link).unwrap();
+        let o = plantscan(&["segment", p(&input), "--out", p(&link)]);
+        assert_eq!(o.status.code(), Some(4));
+        assert_eq!(std::fs::read(&input).unwrap(), before);
+    }
+}
+
+#[test]
+fn segment_keeps_non_finite_rows_in_place() {
+    let dir = tempfile::tempdir().unwrap();
+    let cloud = synth_plant(dir.path(), "tomato", "8000", &[]);
+    let mut c = read_all(&cloud);
+    let bad = [0usize, 3, 1000, c.len() - 1];
+    for &i in &bad {
+        c.positions[i].x = f64::NAN;
+    }
+    c.positions[bad[1]].z = f64::INFINITY;
+    for ascii in [false, true] {
+        let input = dir.path().join(format!("nan{ascii}.ply"));
+        let opts = WriteOptions {
+            encoding: if ascii {
+                plantscan_core::io::PlyEncoding::Ascii
+            } else {
+                Default::default()
+            },
+            ..Default::default()
+        };
+        write_ply_cloud(&input, &c, &opts).unwrap();
+        let out = dir.path().join(format!("seg{ascii}"));
+        let mut args = vec!["--json", "segment", p(&input), "--out", p(&out)];
+        if ascii {
+            args.push("--ascii");
+        }
+        let j = json(&plantscan(&args));
+        assert_eq!(j["points"]["non_finite"], bad.len());
+        let (organ, leaf) = check_segment_output(&input, &out, &j);
+        for &i in &bad {
+            assert_eq!((organ[i], leaf[i]), (0, 0), "row {i}");
+        }
+        assert!(organ.contains(&2));
+        // With the default policy our reader drops exactly those rows.
+        let (back, r) = read_cloud(&out.join("segmented.ply"), &ReadOptions::default()).unwrap();
+        assert_eq!(r.dropped_indices, bad.to_vec());
+        assert_eq!(back.len(), c.len() - bad.len());
+    }
+}

@@ -102,7 +102,7 @@ pub fn run(a: Args, g: Global) -> Result<()> {
         .clone()
         .unwrap_or_else(|| super::beside(&a.cloud, "clean"));
     let stage = Stage::start("reading", g.quiet);
-    let (cloud, read) = super::read_input(&a.cloud, g.quiet)?;
+    let (cloud, read) = super::read_input(&a.cloud)?;
     let read_s = stage.done();
     let stage = Stage::start("cleaning", g.quiet);
     let cleaned = clean::clean(&cloud, &opts)?;

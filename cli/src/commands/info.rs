@@ -20,7 +20,7 @@ pub struct Args {
 /// Runs the command.
 pub fn run(a: Args, g: Global) -> Result<()> {
     let stage = Stage::start("reading", g.quiet);
-    let (cloud, report) = super::read_input(&a.cloud, g.quiet)?;
+    let (cloud, report) = super::read_input(&a.cloud)?;
     let read_s = stage.done();
     let bbox = cloud.bounding_box();
     let spacing = if cloud.len() >= 2 {

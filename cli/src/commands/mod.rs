@@ -3,6 +3,7 @@
 pub mod clean;
 pub mod demo;
 pub mod info;
+pub mod segment;
 pub mod synth;
 
 use std::path::{Path, PathBuf};
@@ -13,18 +14,17 @@ use plantscan_core::{Error, PointCloud};
 
 use crate::exit::CliError;
 
-/// Reads a cloud, mapping "cannot open/read" to the input exit code and
-/// printing the reader's warnings (dropped NaN points, skipped elements).
-pub fn read_input(path: &Path, quiet: bool) -> Result<(PointCloud, ReadReport)> {
-    match io::read_cloud(path, &ReadOptions::default()) {
-        Ok((cloud, report)) => {
-            if !quiet {
-                for w in &report.warnings {
-                    log::warn!("{}: {w}", path.display());
-                }
-            }
-            Ok((cloud, report))
-        }
+/// Reads a cloud, mapping "cannot open/read" to the input exit code; the
+/// reader logs its warnings (dropped NaN points, skipped elements).
+pub fn read_input(path: &Path) -> Result<(PointCloud, ReadReport)> {
+    read_input_with(path, &ReadOptions::default())
+}
+
+/// [`read_input`] with explicit reader options.
+pub fn read_input_with(path: &Path, opts: &ReadOptions) -> Result<(PointCloud, ReadReport)> {
+    match io::read_cloud(path, opts) {
+        // The reader has logged its warnings (silenced by --quiet).
+        Ok((cloud, report)) => Ok((cloud, report)),
         Err(Error::Io { path, source }) => {
             Err(CliError::Input(format!("cannot read {}: {source}", path.display())).into())
         }

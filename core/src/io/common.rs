@@ -536,7 +536,7 @@ pub(crate) fn apply_non_finite(
     if policy == NonFinitePolicy::Keep {
         let kept: Vec<usize> = (0..keep.len()).filter(|&i| !keep[i]).collect();
         report.warnings.push(format!(
-            "kept {} of {} points with NaN or infinite coordinates (first at index {first})",
+            "{} of {} points have NaN or infinite coordinates (first at index {first}); kept in place",
             kept.len(),
             report.points_in_file
         ));

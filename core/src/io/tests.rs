@@ -628,7 +628,10 @@ fn non_finite_points_are_dropped_or_refused() {
         assert_eq!((r.dropped_non_finite, r.dropped_faces), (0, 0));
         assert!(r.dropped_indices.is_empty());
         assert_eq!(r.non_finite_indices, vec![1, 4]);
-        assert!(r.warnings.iter().any(|w| w.contains("kept 2")));
+        assert!(r
+            .warnings
+            .iter()
+            .any(|w| w.contains("2 of 6") && w.contains("kept")));
         let v = &kept.vertices;
         assert_eq!(v.len(), 6);
         assert!(v.positions[1].x.is_nan() && v.positions[4].z == f64::INFINITY);

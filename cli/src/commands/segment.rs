@@ -1,0 +1,427 @@
+//! `plantscan segment`: stem and individual leaves, every input point
+//! labelled in input order (the output contract, `docs/segment-output.md`).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use nalgebra::Vector3;
+use plantscan_core::clean::CleanOptions;
+use plantscan_core::cloud::{ColorDepth, PointCloud, PropertyValues};
+use plantscan_core::io::{
+    self, NonFinitePolicy, PlyEncoding, ReadOptions, ReadReport, WriteOptions,
+};
+use plantscan_core::pipeline::{self, Method, PipelineResult, SegmentPipelineOptions};
+use plantscan_core::segment::auto::AutoOptions;
+use plantscan_core::segment::dbscan::DbscanOptions;
+use plantscan_core::segment::euclidean::EuclideanOptions;
+use plantscan_core::segment::kmeans::KmeansOptions;
+use plantscan_core::segment::{organ_leaf_color, Segmentation};
+use plantscan_core::Error;
+use serde_json::{json, Value};
+
+use crate::progress::Stage;
+use crate::Global;
+
+/// File name of the labelled cloud in the output folder.
+pub const PLY_NAME: &str = "segmented.ply";
+/// File name of the report in the output folder.
+pub const JSON_NAME: &str = "segmentation.json";
+
+/// A segmentation method, as spelled on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MethodName {
+    /// Organ classification and leaf instances, no parameters (default).
+    Auto,
+    /// The seed thesis's Euclidean region growing (radius r_th).
+    Euclidean,
+    /// DBSCAN baseline (eps, min_pts).
+    Dbscan,
+    /// k-means baseline (k chosen by silhouette).
+    Kmeans,
+}
+
+/// Arguments of `plantscan segment`.
+#[derive(Debug, clap::Args)]
+#[command(
+    after_help = "Writes DIR/segmented.ply (every input point, in input order, with the \
+input's properties plus int properties `organ` — 0 background/removed/noise, 1 stem, 2 leaf — \
+and `leaf` — leaf id >= 1 on leaf points, else 0 — coloured by leaf) and DIR/segmentation.json \
+(counts, method, parameters actually used, per-leaf stipule/apex, timings); see \
+docs/segment-output.md.\n\nExamples:\n  \
+plantscan segment plant.ply --out seg/\n  \
+plantscan segment scan.pcd --out seg/ --up 0,1,0 --no-clean\n  \
+plantscan segment plant.ply --out thesis/ --method euclidean --radius 0.4 --min-points 10"
+)]
+pub struct Args {
+    /// Input cloud (.ply, .pcd, .xyz/.txt/.csv/.pts).
+    pub cloud: PathBuf,
+    /// Output folder (created if missing).
+    #[arg(long, short, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Segmentation method.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub method: MethodName,
+    /// euclidean: adjacency radius r_th; dbscan: eps; model units
+    /// (default: chosen from the cloud).
+    #[arg(long, value_name = "R", allow_hyphen_values = true)]
+    pub radius: Option<f64>,
+    /// euclidean: smallest cluster (default 10); dbscan: min_pts (default 10).
+    #[arg(long, value_name = "N")]
+    pub min_points: Option<usize>,
+    /// Known up direction X,Y,Z (default: from the ground, else estimated).
+    #[arg(long, value_parser = super::parse_vec3, allow_hyphen_values = true)]
+    pub up: Option<[f64; 3]>,
+    /// Segment the cloud as it is: no ground, pot or outlier removal.
+    #[arg(long)]
+    pub no_clean: bool,
+    /// Write ASCII PLY instead of binary.
+    #[arg(long)]
+    pub ascii: bool,
+}
+
+/// The pipeline options the arguments describe; options that do not apply
+/// to the chosen method are usage errors.
+pub fn options(a: &Args) -> Result<SegmentPipelineOptions, Error> {
+    let only = |name: &'static str, given: bool, methods: &str| {
+        if given {
+            Err(Error::option(
+                name,
+                format!(
+                    "applies only to --method {methods}, not to --method {}",
+                    method_str(a.method)
+                ),
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    let method = match a.method {
+        MethodName::Auto | MethodName::Kmeans => {
+            only("radius", a.radius.is_some(), "euclidean or dbscan")?;
+            only("min-points", a.min_points.is_some(), "euclidean or dbscan")?;
+            if a.method == MethodName::Auto {
+                Method::Auto(AutoOptions::default())
+            } else {
+                Method::Kmeans(KmeansOptions::default())
+            }
+        }
+        MethodName::Euclidean => {
+            let d = EuclideanOptions::default();
+            Method::Euclidean(EuclideanOptions {
+                radius: a.radius,
+                min_points: a.min_points.unwrap_or(d.min_points),
+                ..d
+            })
+        }
+        MethodName::Dbscan => {
+            let d = DbscanOptions::default();
+            Method::Dbscan(DbscanOptions {
+                eps: a.radius,
+                min_pts: a.min_points.unwrap_or(d.min_pts),
+                ..d
+            })
+        }
+    };
+    let opts = SegmentPipelineOptions {
+        clean: (!a.no_clean).then(CleanOptions::default),
+        method,
+        up: a.up.map(|u| Vector3::new(u[0], u[1], u[2])),
+    };
+    opts.validate().map_err(|e| match e {
+        // Name the options as the user spells them.
+        Error::InvalidOption { name, message } => Error::InvalidOption {
+            name: match name {
+                "radius" | "eps" => "radius",
+                "min_points" | "min_pts" => "min-points",
+                n => n,
+            },
+            message,
+        },
+        e => e,
+    })?;
+    Ok(opts)
+}
+
+fn method_str(m: MethodName) -> &'static str {
+    match m {
+        MethodName::Auto => "auto",
+        MethodName::Euclidean => "euclidean",
+        MethodName::Dbscan => "dbscan",
+        MethodName::Kmeans => "kmeans",
+    }
+}
+
+/// Whether `a` and `b` name the same existing file (canonical path, or on
+/// Unix the same device and inode).
+fn same_file(a: &Path, b: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        if let (Ok(x), Ok(y)) = (std::fs::metadata(a), std::fs::metadata(b)) {
+            return x.dev() == y.dev() && x.ino() == y.ino();
+        }
+    }
+    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    }
+}
+
+/// Refuses, before any work, outputs that would replace the input.
+pub fn check_outputs(input: &Path, outputs: &[&Path]) -> Result<(), Error> {
+    for o in outputs {
+        if same_file(input, o) {
+            return Err(Error::WouldOverwriteInput {
+                path: o.to_path_buf(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// A property name not used by `cloud`: `name`, else `input_name`,
+/// `input_input_name`, ...
+fn free_name(cloud: &PointCloud, name: &str, reserved: &[&str]) -> String {
+    let mut n = name.to_string();
+    while cloud.property(&n).is_some() || reserved.contains(&n.as_str()) {
+        n = format!("input_{n}");
+    }
+    n
+}
+
+/// Colour channel values in their on-disk depth.
+fn channel_values(v: impl Iterator<Item = f32>, depth: ColorDepth) -> PropertyValues {
+    match depth {
+        ColorDepth::U8 => PropertyValues::U8(v.map(|c| (c * 255.0).round() as u8).collect()),
+        ColorDepth::U16 => PropertyValues::U16(v.map(|c| (c * 65535.0).round() as u16).collect()),
+        ColorDepth::F32 => PropertyValues::F32(v.collect()),
+    }
+}
+
+/// The labelled cloud: every input point with its attributes; the input's
+/// colours and alpha moved to `input_red/green/blue/alpha` (and any input
+/// property called `organ`, `leaf`, ... renamed `input_...`); display
+/// colours by leaf; int properties `organ` and `leaf`.
+pub fn labelled_cloud(input: &PointCloud, seg: &Segmentation) -> PointCloud {
+    const ADDED: [&str; 6] = [
+        "organ",
+        "leaf",
+        "input_red",
+        "input_green",
+        "input_blue",
+        "input_alpha",
+    ];
+    let mut out = input.clone();
+    // Make room for the added names.
+    for p in out.properties.iter_mut() {
+        if ADDED.contains(&p.name.as_str()) {
+            let mut n = format!("input_{}", p.name);
+            while ADDED.contains(&n.as_str()) || input.property(&n).is_some() {
+                n = format!("input_{n}");
+            }
+            p.name = n;
+        }
+    }
+    let depth = input.color_depth;
+    if let Some(c) = out.colors.take() {
+        for (k, name) in ["input_red", "input_green", "input_blue"]
+            .iter()
+            .enumerate()
+        {
+            let n = free_name(&out, name, &[]);
+            out.set_property(&n, channel_values(c.iter().map(|c| c[k]), depth));
+        }
+    }
+    if let Some(a) = out.alpha.take() {
+        let n = free_name(&out, "input_alpha", &[]);
+        out.set_property(&n, channel_values(a.into_iter(), depth));
+    }
+    out.colors = Some(
+        seg.organ
+            .iter()
+            .zip(&seg.leaf)
+            .map(|(&o, &l)| organ_leaf_color(o, l))
+            .collect(),
+    );
+    out.color_depth = ColorDepth::U8;
+    out.set_property(
+        "organ",
+        PropertyValues::I32(seg.organ.iter().map(|&o| o as i32).collect()),
+    );
+    out.set_property(
+        "leaf",
+        PropertyValues::I32(seg.leaf.iter().map(|&l| l as i32).collect()),
+    );
+    out
+}
+
+fn xyz(v: &Vector3<f64>) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+/// The `segmentation.json` document (fields documented in
+/// `docs/segment-output.md`).
+pub fn report_json(
+    input: &Path,
+    read: &ReadReport,
+    opts: &SegmentPipelineOptions,
+    r: &PipelineResult,
+    outputs: (&Path, &Path),
+    seconds: Value,
+) -> Value {
+    let s = &r.segmentation;
+    let c = &r.counts;
+    let clean = r.clean_report.as_ref().map(|cr| {
+        json!({
+            "input_points": cr.input_points,
+            "output_points": cr.output_points,
+            "ground_found": cr.ground.is_some(),
+            "up": xyz(&cr.up),
+            "up_source": cr.up_source,
+            "up_confidence": cr.up_confidence,
+            "spacing_median": cr.spacing.median,
+            "plant_spacing_median": cr.plant_spacing.median,
+            "steps": cr.steps.iter().map(|st| json!({
+                "name": st.name,
+                "input": st.input,
+                "removed": st.removed,
+                "skipped": st.skipped,
+                "parameters": st.parameters,
+                "notes": st.notes,
+            })).collect::<Vec<_>>(),
+            "notes": cr.notes,
+        })
+    });
+    json!({
+        "plantscan_version": env!("CARGO_PKG_VERSION"),
+        "input": input,
+        "input_format": read.format.to_string(),
+        "outputs": {"cloud": outputs.0, "report": outputs.1},
+        "method": s.method,
+        "options": opts,
+        "parameters": s.parameters,
+        "points": {
+            "input": c.input,
+            "non_finite": c.non_finite,
+            "after_cleaning": c.segmented,
+            "removed_by_cleaning": c.removed_by_cleaning,
+            "stem": c.stem,
+            "leaf": c.leaf,
+            "noise": c.noise,
+            "organ_0": c.input - c.stem - c.leaf,
+        },
+        "up": {
+            "axis": r.up.as_ref().map(xyz),
+            "source": r.up_origin,
+        },
+        "leaf_count": s.leaf_count(),
+        "leaves": s.leaves,
+        "clean": clean,
+        "seconds": seconds,
+        "method_seconds": s.timings,
+        "notes": s.notes,
+        "read_warnings": read.warnings,
+    })
+}
+
+/// Runs the command.
+pub fn run(a: Args, g: Global) -> Result<()> {
+    let opts = options(&a)?;
+    let ply = a.out.join(PLY_NAME);
+    let report = a.out.join(JSON_NAME);
+    check_outputs(&a.cloud, &[&ply, &report])?;
+
+    let stage = Stage::start("reading", g.quiet);
+    let ropts = ReadOptions {
+        non_finite: NonFinitePolicy::Keep,
+        ..Default::default()
+    };
+    let (cloud, read) = super::read_input_with(&a.cloud, &ropts)?;
+    let read_s = stage.done();
+
+    let stage = Stage::start(
+        if opts.clean.is_some() {
+            "cleaning and segmenting"
+        } else {
+            "segmenting"
+        },
+        g.quiet,
+    );
+    let r =
+        pipeline::segment_cloud(&cloud, &opts).with_context(|| a.cloud.display().to_string())?;
+    let seg_s = stage.done();
+
+    let stage = Stage::start("writing", g.quiet);
+    std::fs::create_dir_all(&a.out).map_err(|e| Error::io(&a.out, e))?;
+    let out_cloud = labelled_cloud(&cloud, &r.segmentation);
+    let wopts = WriteOptions {
+        encoding: if a.ascii {
+            PlyEncoding::Ascii
+        } else {
+            PlyEncoding::BinaryLittleEndian
+        },
+        protect: vec![a.cloud.clone()],
+        comments: vec![format!(
+            "plantscan segment ({}) of {}",
+            r.segmentation.method,
+            a.cloud
+                .file_name()
+                .map(|s| s.to_string_lossy())
+                .unwrap_or_default()
+        )],
+    };
+    io::write_ply_cloud(&ply, &out_cloud, &wopts)?;
+    drop(out_cloud);
+    let write_ply_s = stage.done();
+    let seconds = json!({
+        "read": read_s,
+        "clean": r.timings.get("clean"),
+        "segment": r.timings.get("segment"),
+        "pipeline": seg_s,
+        "write_cloud": write_ply_s,
+    });
+    let doc = report_json(&a.cloud, &read, &opts, &r, (&ply, &report), seconds);
+    let text = serde_json::to_string_pretty(&doc)?;
+    io::write_atomic(&report, &wopts.protect, |w| {
+        w.write_all(text.as_bytes())?;
+        w.write_all(b"\n")
+    })?;
+
+    if g.json {
+        println!("{text}");
+        return Ok(());
+    }
+    if !g.quiet {
+        let s = &r.segmentation;
+        let c = &r.counts;
+        println!(
+            "{}: {} leaves, {} stem points, {} leaf points ({}, {:.2} s)",
+            a.cloud.display(),
+            s.leaf_count(),
+            c.stem,
+            c.leaf,
+            s.method,
+            seg_s
+        );
+        let up =
+            r.up.map(|u| format!("{:.3},{:.3},{:.3}", u.x, u.y, u.z))
+                .unwrap_or_else(|| "?".into());
+        println!(
+            "  {} input points, {} segmented, {} organ 0 (non-finite {}, removed by cleaning {}, noise {}); up {up} ({:?})",
+            c.input,
+            c.segmented,
+            c.input - c.stem - c.leaf,
+            c.non_finite,
+            c.removed_by_cleaning,
+            c.noise,
+            r.up_origin
+        );
+        for key in ["radius", "eps"] {
+            if let Some(v) = s.parameters.get(key) {
+                println!("  {key} {v:.6} (model units)");
+            }
+        }
+        println!("  → {}, {}", ply.display(), report.display());
+    }
+    Ok(())
+}
