@@ -139,6 +139,29 @@ fn demo_runs_and_reports() {
         "{v}"
     );
     assert!(v["truth"]["leaf_count"].as_u64().unwrap() > 0);
+    // It segments too (auto, through the pipeline): floors well below the
+    // measured ARI 0.79 / organ accuracy 97 % of this plant.
+    let sg = &v["segment"];
+    assert_eq!(sg["method"], "auto");
+    assert_eq!(sg["leaf_count_truth"], v["truth"]["leaf_count"]);
+    assert!(sg["leaf_count"].as_u64().unwrap() > 0, "{sg}");
+    assert!(sg["ari_plant_points"].as_f64().unwrap() > 0.5, "{sg}");
+    assert!(sg["organ_accuracy_pct"].as_f64().unwrap() > 90.0, "{sg}");
+    // --quiet prints nothing; --out writes the segmented cloud.
+    let dir = tempfile::tempdir().unwrap();
+    let out = plantscan(&[
+        "--quiet",
+        "demo",
+        "--points",
+        "20000",
+        "--out",
+        p(dir.path()),
+    ]);
+    assert!(ok(&out).is_empty() && out.stderr.is_empty());
+    let seg = read_all(&dir.path().join("segmented.ply"));
+    let truth = read_all(&dir.path().join("truth.ply"));
+    assert_eq!(seg.len(), truth.len());
+    assert_eq!(ints(&seg, "organ").len(), truth.len());
 }
 
 #[test]

@@ -1,11 +1,14 @@
-//! `plantscan demo`: the whole pipeline on a built-in synthetic plant, with
+//! `plantscan demo`: the whole pipeline (cleaning, then `auto` segmentation
+//! through [`plantscan_core::pipeline`]) on a built-in synthetic plant, with
 //! the result compared against the plant's exact ground truth.
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use plantscan_core::clean::{self, CleanOptions};
 use plantscan_core::io::{self, WriteOptions};
+use plantscan_core::metrics::adjusted_rand_index;
+use plantscan_core::pipeline::{self, SegmentPipelineOptions};
+use plantscan_core::segment::{ORGAN_LEAF, ORGAN_STEM};
 use plantscan_core::synth::{self, Species, SynthOptions};
 use serde_json::json;
 
@@ -52,15 +55,19 @@ pub fn run(a: Args, g: Global) -> Result<()> {
     let synth_s = stage.done();
     let t = &plant.truth;
 
-    let stage = Stage::start("cleaning", g.quiet);
-    let cleaned = clean::clean(&plant.cloud, &CleanOptions::default())?;
-    let clean_s = stage.done();
+    let stage = Stage::start("cleaning and segmenting", g.quiet);
+    let result = pipeline::segment_cloud(&plant.cloud, &SegmentPipelineOptions::default())?;
+    let pipeline_s = stage.done();
+    let clean_s = result.timings.get("clean").copied().unwrap_or(0.0);
+    let segment_s = result.timings.get("segment").copied().unwrap_or(0.0);
+    let report = result
+        .clean_report
+        .as_ref()
+        .context("the demo pipeline cleans")?;
+    let seg = &result.segmentation;
 
     // Compare what cleaning kept with the truth labels.
-    let mut kept = vec![false; plant.cloud.len()];
-    for &i in &cleaned.kept {
-        kept[i] = true;
-    }
+    let kept = &result.segmented_mask;
     let count = |organ: &[u8], pred: &dyn Fn(usize) -> bool| {
         organ.iter().enumerate().filter(|&(i, _)| pred(i)).count()
     };
@@ -78,8 +85,29 @@ pub fn run(a: Args, g: Global) -> Result<()> {
             100.0 * a as f64 / b as f64
         }
     };
-    let up_err_deg = cleaned
-        .report
+    // Segmentation against the truth, over the plant points: ARI (truth
+    // label = leaf id on blades, 0 on the stem; predicted: leaf id, 0 for
+    // stem, -1 unlabelled) and organ accuracy.
+    let (mut t_lab, mut p_lab, mut organ_ok) = (Vec::new(), Vec::new(), 0usize);
+    for i in 0..plant.cloud.len() {
+        if !is_plant(i) {
+            continue;
+        }
+        t_lab.push(if plant.organ[i] == 2 {
+            plant.leaf[i] as i64
+        } else {
+            0
+        });
+        p_lab.push(match seg.organ[i] {
+            ORGAN_LEAF => seg.leaf[i] as i64,
+            ORGAN_STEM => 0,
+            _ => -1,
+        });
+        organ_ok += usize::from(seg.organ[i] == plant.organ[i]);
+    }
+    let ari = adjusted_rand_index(&t_lab, &p_lab);
+    let organ_acc = pct(organ_ok, plant_total);
+    let up_err_deg = report
         .up
         .dot(&t.frame.up)
         .clamp(-1.0, 1.0)
@@ -90,13 +118,15 @@ pub fn run(a: Args, g: Global) -> Result<()> {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create output folder {}", dir.display()))?;
         synth::write_plant(dir, &plant)?;
+        let wopts = WriteOptions {
+            protect: vec![dir.join("plant.ply"), dir.join("truth.ply")],
+            ..Default::default()
+        };
+        io::write_ply_cloud(&dir.join("clean.ply"), &plant.cloud.filter(kept).0, &wopts)?;
         io::write_ply_cloud(
-            &dir.join("clean.ply"),
-            &cleaned.cloud,
-            &WriteOptions {
-                protect: vec![dir.join("plant.ply"), dir.join("truth.ply")],
-                ..Default::default()
-            },
+            &dir.join(super::segment::PLY_NAME),
+            &super::segment::labelled_cloud(&plant.cloud, seg),
+            &wopts,
         )?;
     }
 
@@ -115,10 +145,20 @@ pub fn run(a: Args, g: Global) -> Result<()> {
             "background_removed_pct": pct(bg_removed, bg_total),
             "outliers_removed_pct": pct(out_removed, out_total),
             "up_error_deg": up_err_deg,
-            "ground_found": cleaned.report.ground.is_some(),
-            "output_points": cleaned.cloud.len(),
+            "ground_found": report.ground.is_some(),
+            "output_points": report.output_points,
         },
-        "seconds": {"synth": synth_s, "clean": clean_s},
+        "segment": {
+            "method": seg.method,
+            "leaf_count": seg.leaf_count(),
+            "leaf_count_truth": t.leaf_count,
+            "ari_plant_points": ari,
+            "organ_accuracy_pct": organ_acc,
+            "stem_points": result.counts.stem,
+            "leaf_points": result.counts.leaf,
+            "up_source": result.up_origin,
+        },
+        "seconds": {"synth": synth_s, "clean": clean_s, "segment": segment_s, "pipeline": pipeline_s},
         "out": a.out,
     });
     if g.json {
@@ -155,9 +195,9 @@ pub fn run(a: Args, g: Global) -> Result<()> {
     );
     println!(
         "  up axis error         {:>6.2}°  (from {:?})",
-        up_err_deg, cleaned.report.up_source
+        up_err_deg, report.up_source
     );
-    for s in &cleaned.report.steps {
+    for s in &report.steps {
         println!(
             "  step {:<20} removed {:>8}{}",
             s.name,
@@ -165,10 +205,28 @@ pub fn run(a: Args, g: Global) -> Result<()> {
             if s.skipped { " (skipped)" } else { "" }
         );
     }
+    println!();
+    println!("segmentation ({}) {:.2} s", seg.method, segment_s);
+    println!(
+        "  leaves                {:>6}   (truth {}){}",
+        seg.leaf_count(),
+        t.leaf_count,
+        if seg.leaf_count() == t.leaf_count {
+            ", exact"
+        } else {
+            ""
+        }
+    );
+    println!("  ARI over plant points {ari:>8.3}");
+    println!("  organ accuracy        {organ_acc:>6.2}%  (stem/leaf, plant points)");
+    println!(
+        "  stem points {}, leaf points {}",
+        result.counts.stem, result.counts.leaf
+    );
     if let Some(dir) = &a.out {
         println!();
         println!(
-            "wrote {}/{{plant.ply, truth.ply, truth.json, clean.ply}}",
+            "wrote {}/{{plant.ply, truth.ply, truth.json, clean.ply, segmented.ply}}",
             dir.display()
         );
     }
