@@ -79,6 +79,16 @@ pub fn beside(input: &Path, suffix: &str) -> PathBuf {
 
 /// Prints a JSON value on stdout.
 pub fn print_json(v: &serde_json::Value) -> Result<()> {
-    println!("{}", serde_json::to_string_pretty(v)?);
-    Ok(())
+    print_text(&serde_json::to_string_pretty(v)?)
+}
+
+/// Prints `text` and a newline on stdout; a closed pipe (`| head`) is not
+/// an error.
+pub fn print_text(text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{text}").and_then(|_| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
+    }
 }

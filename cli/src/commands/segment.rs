@@ -388,8 +388,7 @@ pub fn run(a: Args, g: Global) -> Result<()> {
     })?;
 
     if g.json {
-        println!("{text}");
-        return Ok(());
+        return super::print_text(&text);
     }
     if !g.quiet {
         let s = &r.segmentation;
