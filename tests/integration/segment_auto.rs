@@ -207,3 +207,40 @@ fn nan_points_and_no_plant_give_clear_results() {
     check_consistency(&s, line.len());
     assert_eq!(s.leaf_count(), 0);
 }
+
+/// Maize's arching leaves fool the shape-based up estimate (it was 120–130°
+/// off on these plants); auto checks that the base it implies is a cut stem
+/// end (a ring) and otherwise takes the axis whose base is.
+#[test]
+fn maize_up_axis_from_the_stem_end_in_any_frame() {
+    for (seed, frame) in [
+        (1, None),
+        (3, Some(Similarity::random(11))),
+        (2, Some(Similarity::y_up())),
+    ] {
+        let p = plant(Species::Maize, 0.3, seed, frame);
+        let s = segment(&p.cloud, &AutoOptions::default()).unwrap();
+        let u = p.truth.frame.up;
+        let dot =
+            s.parameters["up_x"] * u.x + s.parameters["up_y"] * u.y + s.parameters["up_z"] * u.z;
+        let err = dot.clamp(-1.0, 1.0).acos().to_degrees();
+        let (ari, _) = score(&p, &s);
+        let known = AutoOptions {
+            up: Some(u),
+            ..Default::default()
+        };
+        let (ari_known, _) = score(&p, &segment(&p.cloud, &known).unwrap());
+        eprintln!(
+            "maize seed {seed}: up error {err:.1} deg, ARI {ari:.3} (up known {ari_known:.3}), notes {:?}",
+            s.notes
+        );
+        // Measured: up error 0.9 / 4.4 / 3.0 deg; ARI 0.768 / 0.794 / 0.578
+        // (0.839 / 0.788 / 0.804 with the true up: at this density a few
+        // degrees still move auto's discrete branch decisions).
+        assert!(err < 10.0, "maize seed {seed}: up error {err:.1} deg");
+        assert!(
+            ari >= 0.5 && ari >= ari_known - 0.3,
+            "maize seed {seed}: ARI {ari:.3} vs {ari_known:.3} with the up axis known"
+        );
+    }
+}

@@ -161,6 +161,208 @@ pub fn segment(cloud: &PointCloud, opts: &AutoOptions) -> Result<Segmentation> {
     segment_points(&cloud.positions, opts)
 }
 
+/// The base of the plant for one up direction: the bottom slab of the stem.
+struct Base {
+    /// Working points of the slab (the geodesic sources).
+    sources: Vec<u32>,
+    /// How much the slab looks like a cut tube end, in `[0, 1]` (see
+    /// [`ring_score`]).
+    ring: f64,
+    /// Mean distance of the slab's points from its centre, across `up`.
+    radius: f64,
+}
+
+/// The lowest point (within 2 % of the height range) nearest the lateral
+/// centre of the lowest 10 %, grown over the connected slab 2 spacings
+/// thick; `None` when the points have no extent along `up`.
+fn find_base(
+    wp: &[Point3<f64>],
+    g: &graph::Graph,
+    up: &Vector3<f64>,
+    spacing: f64,
+) -> Option<Base> {
+    let m = wp.len();
+    let h: Vec<f64> = wp.iter().map(|p| p.coords.dot(up)).collect();
+    let (hmin, hmax) = h
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    let ext = hmax - hmin;
+    if ext.is_nan() || ext <= 0.0 {
+        return None;
+    }
+    let lat = |p: &Point3<f64>| p.coords - up * p.coords.dot(up);
+    let low: Vec<usize> = {
+        let mut s: Vec<f64> = h.clone();
+        let k = m / 10;
+        let t = *s.select_nth_unstable_by(k, f64::total_cmp).1;
+        (0..m).filter(|&i| h[i] <= t).collect()
+    };
+    let low_c = low.iter().fold(Vector3::zeros(), |a, &i| a + lat(&wp[i])) / low.len() as f64;
+    let root = (0..m)
+        .filter(|&i| h[i] <= hmin + 0.02 * ext)
+        .min_by(|&a, &b| {
+            (lat(&wp[a]) - low_c)
+                .norm()
+                .total_cmp(&(lat(&wp[b]) - low_c).norm())
+        })
+        .unwrap_or(0);
+    let slab = h[root] + 2.0 * spacing;
+    let (d, _) = graph::dijkstra(g, &[root as u32], Some(&|v| h[v] <= slab));
+    let sources: Vec<u32> = (0..m as u32)
+        .filter(|&i| d[i as usize].is_finite())
+        .collect();
+    let (ring, radius) = ring_score(wp, &sources, up);
+    Some(Base {
+        sources,
+        ring,
+        radius,
+    })
+}
+
+/// How much the points `sel`, projected on the plane normal to `up`, look
+/// like a ring (a stem cut across) rather than a segment (a leaf tip) or a
+/// filled patch (a leaf lying across `up`): isotropy `λ₂/λ₁` of the 2-D
+/// spread times hollowness `1 − 2·CV(radius)` clamped to `[0, 1]` (a ring
+/// has a near-constant radius, CV ≈ 0; a disc CV ≈ 0.47; a segment is not
+/// isotropic). Fewer than 8 points score 0. Also returns the mean radius.
+fn ring_score(wp: &[Point3<f64>], sel: &[u32], up: &Vector3<f64>) -> (f64, f64) {
+    if sel.len() < 8 {
+        return (0.0, 0.0);
+    }
+    let a = up
+        .cross(&if up.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        })
+        .normalize();
+    let b = up.cross(&a);
+    let q: Vec<(f64, f64)> = sel
+        .iter()
+        .map(|&i| {
+            let p = wp[i as usize].coords;
+            (p.dot(&a), p.dot(&b))
+        })
+        .collect();
+    let n = q.len() as f64;
+    let (mx, my) = q.iter().fold((0.0, 0.0), |s, p| (s.0 + p.0, s.1 + p.1));
+    let (mx, my) = (mx / n, my / n);
+    let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+    for &(x, y) in &q {
+        sxx += (x - mx) * (x - mx);
+        syy += (y - my) * (y - my);
+        sxy += (x - mx) * (y - my);
+    }
+    let tr = sxx + syy;
+    if tr <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let disc = ((sxx - syy).powi(2) + 4.0 * sxy * sxy).sqrt();
+    let (l1, l2) = ((tr + disc) / 2.0, (tr - disc) / 2.0);
+    let iso = (l2 / l1).clamp(0.0, 1.0);
+    let r: Vec<f64> = q.iter().map(|&(x, y)| (x - mx).hypot(y - my)).collect();
+    let mr = r.iter().sum::<f64>() / n;
+    let sd = (r.iter().map(|x| (x - mr).powi(2)).sum::<f64>() / n).sqrt();
+    let hollow = if mr > 0.0 {
+        (1.0 - 2.0 * sd / mr).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (iso * hollow, mr)
+}
+
+/// Smallest ring score of a base accepted as a stem cut end.
+const RING_MIN: f64 = 0.35;
+
+/// The up axis when none is given: the shape estimate `e` if its base is a
+/// cut stem end; otherwise the first of the signed principal and coordinate
+/// axes (best shape score first) whose base is, refined along the stem's
+/// bottom; otherwise `e` as it is.
+fn choose_up(
+    wp: &[Point3<f64>],
+    g: &graph::Graph,
+    spacing: f64,
+    e: &crate::clean::UpEstimate,
+    notes: &mut Vec<String>,
+) -> Option<(Vector3<f64>, Base)> {
+    let first = find_base(wp, g, &e.up, spacing)?;
+    if first.ring >= RING_MIN {
+        notes.push(format!(
+            "up axis estimated from the shape (confidence {:.2}); its base is a stem end (ring {:.2})",
+            e.confidence, first.ring
+        ));
+        return Some((e.up, first));
+    }
+    let pca = crate::geometry::Pca::fit(wp.iter())?;
+    let mut best: Option<(f64, Vector3<f64>, Base)> = None;
+    for a in pca
+        .axes
+        .iter()
+        .copied()
+        .chain([Vector3::x(), Vector3::y(), Vector3::z()])
+    {
+        for d in [a, -a] {
+            if d.dot(&e.up) > 30f64.to_radians().cos() {
+                continue;
+            }
+            let Some(b) = find_base(wp, g, &d, spacing) else {
+                continue;
+            };
+            if b.ring > best.as_ref().map_or(RING_MIN, |x| x.0) {
+                best = Some((b.ring, d, b));
+            }
+        }
+    }
+    match best {
+        Some((ring, d, _)) => {
+            // Refine along the stem bottom, twice: the direction from the
+            // centroid of the points within 3 base radii (geodesically) of
+            // the base to that of the points 3–6 radii away.
+            let mut up = d;
+            for _ in 0..2 {
+                let b0 = find_base(wp, g, &up, spacing)?;
+                let r = b0.radius.max(spacing);
+                let (dist, _) = graph::dijkstra(g, &b0.sources, None);
+                let (mut c1, mut n1, mut c2, mut n2) =
+                    (Vector3::zeros(), 0usize, Vector3::zeros(), 0usize);
+                for (i, &t) in dist.iter().enumerate() {
+                    if t <= 3.0 * r {
+                        c1 += wp[i].coords;
+                        n1 += 1;
+                    } else if t <= 6.0 * r {
+                        c2 += wp[i].coords;
+                        n2 += 1;
+                    }
+                }
+                if n1 == 0 || n2 == 0 {
+                    break;
+                }
+                let ax = c2 / n2 as f64 - c1 / n1 as f64;
+                if ax.norm() <= 0.0 || ax.normalize().dot(&d) < 45f64.to_radians().cos() {
+                    break;
+                }
+                up = ax.normalize();
+            }
+            let base = find_base(wp, g, &up, spacing)?;
+            notes.push(format!(
+                "shape-based up axis rejected (its base is no stem end, ring {:.2}); \
+                 up from the axis whose base is (ring {ring:.2}), refined along the stem",
+                first.ring
+            ));
+            Some((up, base))
+        }
+        None => {
+            notes.push(format!(
+                "up axis estimated from the shape (confidence {:.2}); no stem end found at the base",
+                e.confidence
+            ));
+            Some((e.up, first))
+        }
+    }
+}
+
 /// Per-slice statistics of one branch in one bin.
 #[derive(Debug, Clone, Copy)]
 struct Slice {
@@ -219,33 +421,6 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
     parameters.insert("voxel".into(), ws.voxel);
     lap("working_set", &mut timings);
 
-    // 3. Up axis (before the graph: needed only for the base).
-    let up = match opts.up {
-        Some(u) => {
-            notes.push("up axis given".into());
-            u.normalize()
-        }
-        None => match crate::clean::estimate_up_from_shape(&wp) {
-            Some(e) => {
-                notes.push(format!(
-                    "up axis estimated from the shape (confidence {:.2})",
-                    e.confidence
-                ));
-                e.up
-            }
-            None => {
-                return Err(Error::InvalidInput(
-                    "auto segmentation: the points span no volume; cannot estimate the up axis"
-                        .into(),
-                ))
-            }
-        },
-    };
-    parameters.insert("up_x".into(), up.x);
-    parameters.insert("up_y".into(), up.y);
-    parameters.insert("up_z".into(), up.z);
-    lap("up", &mut timings);
-
     // 2. Surface graph.
     let kg = graph::knn_graph(&wp, opts.neighbors);
     let spacing = kg.spacing;
@@ -264,43 +439,39 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
     }
     lap("graph", &mut timings);
 
-    // Base: lowest point near the lateral centre, grown over the bottom slab.
-    let h: Vec<f64> = wp.iter().map(|p| p.coords.dot(&up)).collect();
-    let (hmin, hmax) = h
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-            (a.min(x), b.max(x))
-        });
-    let ext = hmax - hmin;
-    if ext.is_nan() || ext <= 0.0 {
-        return Err(Error::InvalidInput(
-            "auto segmentation: the cloud has no extent along the up axis".into(),
-        ));
-    }
-    let lat = |p: &Point3<f64>| p.coords - up * p.coords.dot(&up);
-    let low: Vec<usize> = {
-        let mut s: Vec<f64> = h.clone();
-        let k = m / 10;
-        let t = *s.select_nth_unstable_by(k, f64::total_cmp).1;
-        (0..m).filter(|&i| h[i] <= t).collect()
+    // 3. Up axis and base.
+    let (up, base) = match opts.up {
+        Some(u) => {
+            notes.push("up axis given".into());
+            let up = u.normalize();
+            let base = find_base(&wp, &g_graph, &up, spacing).ok_or_else(|| {
+                Error::InvalidInput(
+                    "auto segmentation: the cloud has no extent along the up axis".into(),
+                )
+            })?;
+            (up, base)
+        }
+        None => {
+            let e = crate::clean::estimate_up_from_shape(&wp).ok_or_else(|| {
+                Error::InvalidInput(
+                    "auto segmentation: the points span no volume; cannot estimate the up axis"
+                        .into(),
+                )
+            })?;
+            choose_up(&wp, &g_graph, spacing, &e, &mut notes).ok_or_else(|| {
+                Error::InvalidInput(
+                    "auto segmentation: the cloud has no extent along the up axis".into(),
+                )
+            })?
+        }
     };
-    let low_c = low.iter().fold(Vector3::zeros(), |a, &i| a + lat(&wp[i])) / low.len() as f64;
-    let root = (0..m)
-        .filter(|&i| h[i] <= hmin + 0.02 * ext)
-        .min_by(|&a, &b| {
-            (lat(&wp[a]) - low_c)
-                .norm()
-                .total_cmp(&(lat(&wp[b]) - low_c).norm())
-        })
-        .unwrap_or(0);
-    let slab = h[root] + 2.0 * spacing;
-    let sources: Vec<u32> = {
-        let (d, _) = graph::dijkstra(&g_graph, &[root as u32], Some(&|v| h[v] <= slab));
-        (0..m as u32)
-            .filter(|&i| d[i as usize].is_finite())
-            .collect()
-    };
+    parameters.insert("up_x".into(), up.x);
+    parameters.insert("up_y".into(), up.y);
+    parameters.insert("up_z".into(), up.z);
+    parameters.insert("base_ring".into(), base.ring);
+    let sources = base.sources;
     parameters.insert("base_points".into(), sources.len() as f64);
+    lap("up", &mut timings);
 
     // 4. Geodesics.
     let (g, pred) = graph::dijkstra(&g_graph, &sources, None);
