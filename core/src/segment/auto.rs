@@ -214,11 +214,46 @@ fn find_base(
         .filter(|&i| d[i as usize].is_finite())
         .collect();
     let (ring, radius) = ring_score(wp, &sources, up);
-    Some(Base {
+    let first = Base {
         sources,
         ring,
         radius,
-    })
+    };
+    if first.ring >= RING_MIN {
+        return Some(first);
+    }
+    // The lowest point may lie on a leaf resting flat near the ground (a
+    // rosette on the soil): try the lowest point, near the centre, of the
+    // surface that stands upright (local normal across `up`) — the stem.
+    let upright = |i: usize| -> bool {
+        let nb: Vec<Point3<f64>> = g.neighbors(i).map(|(j, _)| wp[j]).chain([wp[i]]).collect();
+        crate::geometry::Pca::fit(nb.iter()).is_some_and(|p| p.axes[2].dot(up).abs() < 0.4)
+    };
+    let alt = (0..m)
+        .filter(|&i| h[i] <= hmin + 0.15 * ext && upright(i))
+        .min_by(|&a, &b| {
+            let ka = (h[a] - hmin) + (lat(&wp[a]) - low_c).norm();
+            let kb = (h[b] - hmin) + (lat(&wp[b]) - low_c).norm();
+            ka.total_cmp(&kb)
+        });
+    let Some(r2) = alt.filter(|&r| r != root) else {
+        return Some(first);
+    };
+    let slab2 = h[r2] + 2.0 * spacing;
+    let (d2, _) = graph::dijkstra(g, &[r2 as u32], Some(&|v| h[v] <= slab2));
+    let sources2: Vec<u32> = (0..m as u32)
+        .filter(|&i| d2[i as usize].is_finite())
+        .collect();
+    let (ring2, radius2) = ring_score(wp, &sources2, up);
+    if ring2 > first.ring {
+        Some(Base {
+            sources: sources2,
+            ring: ring2,
+            radius: radius2,
+        })
+    } else {
+        Some(first)
+    }
 }
 
 /// How much the points `sel`, projected on the plane normal to `up`, look
