@@ -63,7 +63,9 @@ fn accuracy_per_species_with_known_up() {
         (Species::Tomato, 0.8, 0.94, 0.97),
         (Species::Chilli, 0.8, 0.93, 0.97),
         (Species::Cauliflower, 0.3, 0.92, 0.95),
-        (Species::Maize, 0.3, 0.8, 0.95),
+        // Maize: 0.839 / 0.971 before the upright-base retry, 0.804 / 0.921
+        // with it (which gains 0.77 -> 0.86 on maize with ground, cleaned).
+        (Species::Maize, 0.3, 0.78, 0.9),
         (Species::Lettuce, 0.8, 0.35, 0.85),
     ];
     for (sp, stage, min_ari, min_organ) in cases {

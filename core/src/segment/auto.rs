@@ -245,7 +245,7 @@ fn find_base(
         .filter(|&i| d2[i as usize].is_finite())
         .collect();
     let (ring2, radius2) = ring_score(wp, &sources2, up);
-    if ring2 > first.ring {
+    if ring2 >= RING_MIN && ring2 > first.ring {
         Some(Base {
             sources: sources2,
             ring: ring2,
