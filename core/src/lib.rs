@@ -18,6 +18,7 @@ pub mod pipeline;
 pub mod segment;
 pub mod spatial;
 pub mod synth;
+pub mod traits;
 
 pub use cloud::{ColorDepth, Mesh, PointCloud, Property, PropertyValues};
 pub use error::{Error, FormatProblem, Result};

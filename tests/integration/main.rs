@@ -4,3 +4,4 @@ mod io;
 mod segment_auto;
 mod segment_baselines;
 mod synth;
+mod traits;

@@ -1,0 +1,386 @@
+//! The stem centreline and leaf attachments.
+//!
+//! Stem points (stem, stem apex, petioles) are linked in a kNN graph;
+//! geodesic distance from the lowest points (the stem base) cuts them into
+//! slices 3 spacings thick, and each slice into connected pieces. The main
+//! stem is followed from the bottom piece upward, always into the largest
+//! connected piece of the next slice (petioles are thinner than the stem
+//! and branch off as separate pieces). Robust ring centres of the main
+//! pieces, averaged over about a stem diameter, form the centreline; its
+//! base is placed at the bottom cut of the tube (with the sampling-gap
+//! correction). A leaf attaches where its base touches the main stem
+//! (sessile blades) or where its petiole, followed back through the slice
+//! pieces and extrapolated along its initial direction, meets the
+//! centreline.
+
+use std::collections::HashMap;
+
+use nalgebra::{Point3, Vector3};
+
+use super::graph::{geodesic, Graph, NONE};
+use super::leaf::Polyline;
+use super::stats::{expected_gap, median};
+use super::TraitsOptions;
+use crate::spatial::SpatialIndex;
+
+#[derive(Debug, Clone)]
+struct Comp {
+    count: u32,
+    sum: Vector3<f64>,
+    pred: u32,
+}
+
+/// The measured stem.
+#[derive(Debug, Clone)]
+pub(crate) struct StemModel {
+    /// Stem base (bottom of the centreline).
+    pub base: Point3<f64>,
+    /// Median point spacing of the stem points.
+    pub spacing: f64,
+    /// Slice thickness (geodesic distance).
+    pub slice: f64,
+    line: Polyline,
+    comp_of: Vec<u32>,
+    comps: Vec<Comp>,
+    on_main: Vec<bool>,
+    radius: f64,
+}
+
+fn find(p: &mut [u32], mut x: u32) -> u32 {
+    while p[x as usize] != x {
+        let g = p[p[x as usize] as usize];
+        p[x as usize] = g;
+        x = g;
+    }
+    x
+}
+
+impl StemModel {
+    /// Builds the centreline; `None` for fewer than 20 stem points or a
+    /// degenerate stem.
+    pub fn build(
+        pts: &[Point3<f64>],
+        index: Option<&SpatialIndex>,
+        up: &Vector3<f64>,
+        opts: &TraitsOptions,
+    ) -> Option<StemModel> {
+        let n = pts.len();
+        let index = index?;
+        if n < 20 {
+            return None;
+        }
+        let h = index.spacing_stats().median;
+        if !(h > 0.0 && h.is_finite()) {
+            return None;
+        }
+        let graph = Graph::knn(index, opts.neighbors);
+        let hgt: Vec<f64> = pts.iter().map(|p| p.coords.dot(up)).collect();
+        let hmin = hgt.iter().copied().fold(f64::INFINITY, f64::min);
+        let sources: Vec<usize> = (0..n).filter(|&i| hgt[i] <= hmin + 2.0 * h).collect();
+        let geo = geodesic(pts, &graph, &sources, 64);
+        let dz = 3.0 * h;
+        let sl: Vec<u32> = geo
+            .dist
+            .iter()
+            .map(|&d| if d.is_finite() { (d / dz) as u32 } else { NONE })
+            .collect();
+        // Pieces of each slice (union–find over intra-slice edges).
+        let mut parent: Vec<u32> = (0..n as u32).collect();
+        for i in 0..n {
+            if sl[i] == NONE {
+                continue;
+            }
+            for (j, _) in graph.edges(i) {
+                if sl[j] == sl[i] {
+                    let (a, b) = (find(&mut parent, i as u32), find(&mut parent, j as u32));
+                    if a != b {
+                        parent[a.max(b) as usize] = a.min(b);
+                    }
+                }
+            }
+        }
+        let mut comp_of = vec![NONE; n];
+        let mut root_comp: HashMap<u32, u32> = HashMap::new();
+        let mut comps: Vec<Comp> = Vec::new();
+        let mut comp_slice: Vec<u32> = Vec::new();
+        for i in 0..n {
+            if sl[i] == NONE {
+                continue;
+            }
+            let r = find(&mut parent, i as u32);
+            let c = *root_comp.entry(r).or_insert_with(|| {
+                comps.push(Comp {
+                    count: 0,
+                    sum: Vector3::zeros(),
+                    pred: NONE,
+                });
+                comp_slice.push(sl[i]);
+                comps.len() as u32 - 1
+            });
+            comp_of[i] = c;
+            comps[c as usize].count += 1;
+            comps[c as usize].sum += pts[i].coords;
+        }
+        // Links between pieces of consecutive slices.
+        let mut links: HashMap<(u32, u32), u32> = HashMap::new();
+        for i in 0..n {
+            if sl[i] == NONE {
+                continue;
+            }
+            for (j, _) in graph.edges(i) {
+                if sl[j] != NONE && sl[j] == sl[i] + 1 {
+                    *links.entry((comp_of[i], comp_of[j])).or_insert(0) += 1;
+                }
+            }
+        }
+        let mut best_pred: Vec<(u32, u32)> = vec![(0, NONE); comps.len()];
+        let mut succ: Vec<Vec<u32>> = vec![Vec::new(); comps.len()];
+        let mut link_list: Vec<((u32, u32), u32)> = links.into_iter().collect();
+        link_list.sort_unstable();
+        for ((a, b), c) in link_list {
+            if c > best_pred[b as usize].0 {
+                best_pred[b as usize] = (c, a);
+            }
+            succ[a as usize].push(b);
+        }
+        for (c, bp) in comps.iter_mut().zip(&best_pred) {
+            c.pred = bp.1;
+        }
+        // Main stem: from the largest bottom piece, always into the largest
+        // linked piece of the next slice.
+        let mut cur = (0..comps.len())
+            .filter(|&c| comp_slice[c] == 0)
+            .max_by_key(|&c| (comps[c].count, std::cmp::Reverse(c)))?;
+        let mut on_main = vec![false; comps.len()];
+        let mut chain = vec![cur];
+        on_main[cur] = true;
+        while let Some(&next) = succ[cur]
+            .iter()
+            .max_by_key(|&&c| (comps[c as usize].count, std::cmp::Reverse(c)))
+        {
+            cur = next as usize;
+            if on_main[cur] {
+                break;
+            }
+            on_main[cur] = true;
+            chain.push(cur);
+        }
+        // Points of the main pieces.
+        let mut chain_pos = vec![usize::MAX; comps.len()];
+        for (k, &c) in chain.iter().enumerate() {
+            chain_pos[c] = k;
+        }
+        let mut members: Vec<Vec<usize>> = vec![Vec::new(); chain.len()];
+        for i in 0..n {
+            if comp_of[i] != NONE {
+                let k = chain_pos[comp_of[i] as usize];
+                if k != usize::MAX {
+                    members[k].push(i);
+                }
+            }
+        }
+        // Robust ring centres and radii.
+        let mut centres = Vec::with_capacity(chain.len());
+        let mut radii = Vec::new();
+        for m in &members {
+            let c0 = m.iter().fold(Vector3::zeros(), |a, &i| a + pts[i].coords) / m.len() as f64;
+            let d: Vec<f64> = m.iter().map(|&i| (pts[i].coords - c0).norm()).collect();
+            let r = median(&d).unwrap_or(0.0);
+            let keep: Vec<usize> = m
+                .iter()
+                .zip(&d)
+                .filter(|(_, &di)| di <= 1.6 * r + h)
+                .map(|(&i, _)| i)
+                .collect();
+            let c = if keep.is_empty() {
+                c0
+            } else {
+                keep.iter()
+                    .fold(Vector3::zeros(), |a, &i| a + pts[i].coords)
+                    / keep.len() as f64
+            };
+            centres.push(c);
+            radii.push(r);
+        }
+        let radius = median(&radii).unwrap_or(0.0);
+        // Average over about a stem diameter.
+        let group = (((2.0 * radius).max(6.0 * h) / dz).ceil() as usize).max(1);
+        let mut verts: Vec<Point3<f64>> = Vec::new();
+        let mut groups: Vec<Vec<usize>> = Vec::new();
+        for (gi, ch) in centres.chunks(group).enumerate() {
+            let v = ch.iter().fold(Vector3::zeros(), |a, c| a + c) / ch.len() as f64;
+            verts.push(Point3::from(v));
+            groups.push(
+                members[gi * group..(gi * group + ch.len())]
+                    .iter()
+                    .flatten()
+                    .copied()
+                    .collect(),
+            );
+        }
+        if verts.len() < 2 {
+            // A very short stem: one vertical segment through the points.
+            let v = verts.first().copied()?;
+            let lo = hgt.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = hgt.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let vh = v.coords.dot(up);
+            verts = vec![v + up * (lo - vh), v + up * (hi - vh)];
+            groups = vec![Vec::new(), Vec::new()];
+        }
+        let nv = verts.len();
+        let t0 = (verts[1] - verts[0]).normalize();
+        let tl = (verts[nv - 1] - verts[nv - 2]).normalize();
+        let axial = |g: &Vec<usize>, v: &Point3<f64>, t: &Vector3<f64>| -> (f64, f64, f64) {
+            let a: Vec<f64> = g.iter().map(|&i| (pts[i] - v).dot(t)).collect();
+            let lo = a.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = a.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            (lo, hi, a.len() as f64)
+        };
+        let mut base = verts[0];
+        if !groups[0].is_empty() {
+            let (lo, hi, cnt) = axial(&groups[0], &verts[0], &t0);
+            let mut gap = 0.0;
+            if opts.end_correction && hi > lo {
+                let radial: Vec<f64> = groups[0]
+                    .iter()
+                    .map(|&i| {
+                        let d = pts[i] - verts[0];
+                        (d - t0 * d.dot(&t0)).norm()
+                    })
+                    .collect();
+                let rm = median(&radial).unwrap_or(0.0);
+                let sig = (radial.iter().map(|r| (r - rm).powi(2)).sum::<f64>()
+                    / radial.len() as f64)
+                    .sqrt();
+                gap = expected_gap(cnt / (hi - lo), sig);
+            }
+            base = verts[0] + t0 * (lo - gap);
+        }
+        let mut top = verts[nv - 1];
+        if !groups[nv - 1].is_empty() {
+            let (_, hi, _) = axial(&groups[nv - 1], &verts[nv - 1], &tl);
+            top = verts[nv - 1] + tl * hi.max(0.0);
+        }
+        let mut line_v = vec![base];
+        line_v.extend(verts);
+        line_v.push(top);
+        let line = Polyline::new(line_v)?;
+        Some(StemModel {
+            base,
+            spacing: h,
+            slice: dz,
+            line,
+            comp_of,
+            comps,
+            on_main,
+            radius,
+        })
+    }
+
+    /// Centreline length from the base to the stem apex.
+    pub fn length(&self) -> f64 {
+        self.line.length()
+    }
+
+    fn project(&self, p: &Point3<f64>) -> (f64, Point3<f64>) {
+        let (s, _) = self.line.project_range(p, 0, self.line.segments() - 1);
+        let s = s.clamp(0.0, self.line.length());
+        (s, self.line.point_at(s))
+    }
+
+    /// Where a leaf whose base is at `b` attaches: `(arc length from the
+    /// stem base, point on the centreline)`.
+    pub fn attachment(&self, b: &Point3<f64>, index: &SpatialIndex) -> Option<(f64, Point3<f64>)> {
+        let q = index.nearest(b)?.index;
+        let mut c = self.comp_of[q];
+        if c == NONE || self.on_main[c as usize] {
+            return Some(self.project(b));
+        }
+        // Follow the petiole down to the main stem.
+        let mut branch = Vec::new();
+        let mut guard = 0;
+        while c != NONE && !self.on_main[c as usize] && guard < 100_000 {
+            branch.push(c);
+            c = self.comps[c as usize].pred;
+            guard += 1;
+        }
+        if c == NONE || branch.is_empty() {
+            return Some(self.project(b));
+        }
+        branch.reverse();
+        let span = ((3.0 * self.radius).max(10.0 * self.spacing) / self.slice).ceil() as usize;
+        let take = branch.len().min(span.max(2));
+        let cents: Vec<Point3<f64>> = branch[..take]
+            .iter()
+            .map(|&k| {
+                let cc = &self.comps[k as usize];
+                Point3::from(cc.sum / cc.count as f64)
+            })
+            .collect();
+        if cents.len() < 2 {
+            return Some(self.project(&cents[0]));
+        }
+        let half = cents.len() / 2;
+        let pa = Point3::from(
+            cents[..half]
+                .iter()
+                .fold(Vector3::zeros(), |a, p| a + p.coords)
+                / half as f64,
+        );
+        let pb = Point3::from(
+            cents[half..]
+                .iter()
+                .fold(Vector3::zeros(), |a, p| a + p.coords)
+                / (cents.len() - half) as f64,
+        );
+        let dir = pb - pa;
+        if dir.norm() <= 1e-12 {
+            return Some(self.project(&cents[0]));
+        }
+        let dir = dir.normalize();
+        // Closest approach of the backward petiole line to the centreline.
+        let mut best: Option<(f64, f64)> = None;
+        let v = &self.line.v;
+        for j in 0..v.len() - 1 {
+            let (a, e) = (v[j], v[j + 1] - v[j]);
+            let (sa, ta) = closest_segment_ray(&a, &e, &pa, &dir);
+            let d = ((a + e * sa) - (pa + dir * ta)).norm();
+            if best.is_none_or(|x| d < x.1) {
+                best = Some((self.line.cum[j] + sa * e.norm(), d));
+            }
+        }
+        let (s, d) = best?;
+        if d > 3.0 * self.radius + 5.0 * self.spacing {
+            return Some(self.project(&cents[0]));
+        }
+        Some((s, self.line.point_at(s)))
+    }
+}
+
+/// Closest points between the segment `a + s·e` (s ∈ [0, 1]) and the
+/// backward ray `p + t·d` (t ≤ 0, `d` unit): returns `(s, t)`.
+fn closest_segment_ray(
+    a: &Point3<f64>,
+    e: &Vector3<f64>,
+    p: &Point3<f64>,
+    d: &Vector3<f64>,
+) -> (f64, f64) {
+    let w = a - p;
+    let ee = e.dot(e);
+    let ed = e.dot(d);
+    let we = w.dot(e);
+    let wd = w.dot(d);
+    let den = ee - ed * ed;
+    let mut s = if den > 1e-12 * ee {
+        ((ed * wd - we) / den).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let mut t = (wd + s * ed).min(0.0);
+    // Re-solve s for the clamped t.
+    if ee > 0.0 {
+        s = ((t * ed - we) / ee).clamp(0.0, 1.0);
+        t = (wd + s * ed).min(0.0);
+    }
+    (s, t)
+}

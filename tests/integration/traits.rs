@@ -1,0 +1,234 @@
+//! Trait measurement (`plantscan_core::traits`) on synthetic plants with
+//! their true segmentation: invariance under similarities, a strongly
+//! curled leaf, degenerate inputs.
+
+use plantscan_core::segment::{ORGAN_LEAF, ORGAN_NONE, ORGAN_STEM};
+use plantscan_core::synth::{self, Similarity, Species, SynthOptions, SynthPlant};
+use plantscan_core::traits::{measure, PlantTraits, TraitsInput, TraitsOptions};
+use plantscan_core::Error;
+
+fn plant(
+    sp: Species,
+    stage: f64,
+    seed: u64,
+    transform: Option<Similarity>,
+    holes: usize,
+) -> SynthPlant {
+    let mut o = SynthOptions::preset(sp, stage).with_seed(seed);
+    o.target_points = Some(60_000);
+    o.ground = false;
+    o.holes = holes;
+    o.transform = transform;
+    synth::generate(&o).unwrap()
+}
+
+fn organs(p: &SynthPlant) -> Vec<u8> {
+    p.organ
+        .iter()
+        .map(|&o| match o {
+            synth::ORGAN_STEM => ORGAN_STEM,
+            synth::ORGAN_LEAF => ORGAN_LEAF,
+            _ => ORGAN_NONE,
+        })
+        .collect()
+}
+
+fn traits_of(p: &SynthPlant) -> PlantTraits {
+    let organ = organs(p);
+    let mut input = TraitsInput::new(&p.cloud.positions, &organ, &p.leaf, p.truth.frame.up);
+    input.scale_cm_per_unit = Some(1.0 / p.truth.frame.scale);
+    measure(&input, &TraitsOptions::default()).unwrap()
+}
+
+fn rel(a: Option<f64>, b: Option<f64>) -> f64 {
+    match (a, b) {
+        (Some(a), Some(b)) => (a - b).abs() / a.abs().max(b.abs()).max(1e-12),
+        (None, None) => 0.0,
+        _ => f64::INFINITY,
+    }
+}
+
+#[test]
+fn traits_invariant_under_similarity() {
+    let base = plant(Species::Chilli, 0.5, 4, None, 2);
+    let a = traits_of(&base);
+    assert_eq!(a.units, "cm");
+    for (k, sim) in [
+        Similarity::random(11),
+        Similarity::y_up(),
+        Similarity::scaled(0.01),
+        Similarity::scaled(25.0),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let moved = plant(Species::Chilli, 0.5, 4, Some(sim), 2);
+        let b = traits_of(&moved);
+        assert_eq!(a.leaves.len(), b.leaves.len(), "case {k}");
+        let mut worst = (0.0, String::new());
+        let mut check = |what: String, x: Option<f64>, y: Option<f64>| {
+            let r = rel(x, y);
+            if r > worst.0 {
+                worst = (r, what);
+            }
+        };
+        check(
+            "stem_height".into(),
+            a.plant.stem_height,
+            b.plant.stem_height,
+        );
+        check(
+            "plant_height".into(),
+            a.plant.plant_height,
+            b.plant.plant_height,
+        );
+        for (la, lb) in a.leaves.iter().zip(&b.leaves) {
+            check(format!("leaf {} length", la.id), la.length, lb.length);
+            check(format!("leaf {} width", la.id), la.width, lb.width);
+            check(
+                format!("leaf {} chord", la.id),
+                la.width_chord,
+                lb.width_chord,
+            );
+            check(
+                format!("leaf {} length_thesis", la.id),
+                la.length_thesis,
+                lb.length_thesis,
+            );
+            check(
+                format!("leaf {} width_thesis", la.id),
+                la.width_thesis,
+                lb.width_thesis,
+            );
+        }
+        assert!(
+            worst.0 <= 0.005,
+            "case {k}: {} differs by {:.3} % after the similarity",
+            worst.1,
+            100.0 * worst.0
+        );
+    }
+}
+
+#[test]
+fn curled_leaf_length_within_two_percent() {
+    // Mature maize: the lowest leaves arch and droop through 120°+.
+    let p = plant(Species::Maize, 0.8, 1, None, 0);
+    let t = traits_of(&p);
+    let curled: Vec<_> = p
+        .truth
+        .leaves
+        .iter()
+        .filter(|l| l.curl_deg >= 120.0)
+        .collect();
+    assert!(
+        !curled.is_empty(),
+        "no leaf curled through 120° in this plant"
+    );
+    for tl in curled {
+        let l = t.leaves.iter().find(|l| l.id == tl.id).unwrap();
+        let e = l.length.unwrap() / tl.length - 1.0;
+        let et = l.length_thesis.unwrap() / tl.length - 1.0;
+        println!(
+            "leaf {} curl {:.0}°: default {:+.2} %, thesis {:+.2} %",
+            tl.id,
+            tl.curl_deg,
+            100.0 * e,
+            100.0 * et
+        );
+        assert!(
+            e.abs() <= 0.02,
+            "leaf {} (curl {:.0}°): default length {:.3} vs truth {:.3} cm ({:+.2} %; thesis {:+.2} %)",
+            tl.id,
+            tl.curl_deg,
+            l.length.unwrap(),
+            tl.length,
+            100.0 * e,
+            100.0 * et
+        );
+    }
+}
+
+#[test]
+fn degenerate_inputs_give_clear_results() {
+    // nalgebra is not a dependency of this crate: take the point and vector
+    // types from a synthetic plant (identity frame, z up).
+    let p = plant(Species::Tomato, 0.4, 2, None, 0);
+    let up = p.truth.frame.up;
+    let o = p.cloud.positions[0];
+    let d = p.cloud.positions[1] - o;
+    let x = (d - up * d.dot(&up)).normalize();
+    let at = |a: f64, b: f64| o + x * a + up * b;
+    let opts = TraitsOptions::default();
+    // Nothing labelled.
+    let pts = vec![at(0.0, 0.0); 5];
+    let none = vec![ORGAN_NONE; 5];
+    let zero = vec![0u32; 5];
+    let e = measure(&TraitsInput::new(&pts, &none, &zero, up), &opts).unwrap_err();
+    assert!(matches!(e, Error::InvalidInput(_)), "{e}");
+    // Mismatched lengths, zero up.
+    let e = measure(&TraitsInput::new(&pts, &none[..3], &zero, up), &opts).unwrap_err();
+    assert!(e.to_string().contains("organ codes"), "{e}");
+    let leaf = vec![ORGAN_LEAF; 5];
+    let ones = vec![1u32; 5];
+    let e = measure(&TraitsInput::new(&pts, &leaf, &ones, up * 0.0), &opts).unwrap_err();
+    assert!(e.to_string().contains("up"), "{e}");
+    // NaN on a labelled point.
+    let mut bad = pts.clone();
+    bad[2].x = f64::NAN;
+    let e = measure(&TraitsInput::new(&bad, &leaf, &ones, up), &opts).unwrap_err();
+    assert!(e.to_string().contains("non-finite"), "{e}");
+
+    // 1, 2, 3 leaf points; identical points; collinear points; no stem.
+    for k in 1..=3 {
+        let pts: Vec<_> = (0..k).map(|i| at(i as f64, 1.0)).collect();
+        let t = measure(
+            &TraitsInput::new(&pts, &vec![ORGAN_LEAF; k], &vec![1; k], up),
+            &opts,
+        )
+        .unwrap();
+        assert_eq!(t.plant.leaf_count, 1);
+        let l = &t.leaves[0];
+        assert!(l.partial && !l.notes.is_empty(), "{k} points: {l:?}");
+        assert!(l.width.is_none());
+        assert!(t.plant.stem_height.is_none());
+        assert!(t.method.notes.iter().any(|n| n.contains("no stem")));
+    }
+    let same = vec![at(1.0, 3.0); 50];
+    let t = measure(
+        &TraitsInput::new(&same, &[ORGAN_LEAF; 50], &[3; 50], up),
+        &opts,
+    )
+    .unwrap();
+    assert!(t.leaves[0].length.is_none() && t.leaves[0].partial);
+    let line: Vec<_> = (0..200).map(|i| at(0.01 * i as f64, 1.0)).collect();
+    let t = measure(
+        &TraitsInput::new(&line, &[ORGAN_LEAF; 200], &[2; 200], up),
+        &opts,
+    )
+    .unwrap();
+    let l = &t.leaves[0];
+    let len = l.length.expect("a line has a length");
+    assert!((len - 1.99).abs() < 0.1, "collinear length {len}");
+    assert!(l.width_thesis.unwrap_or(0.0) < 1e-9);
+    // A real plant whose stem labels are removed: leaves still measured.
+    let organ: Vec<u8> = organs(&p)
+        .into_iter()
+        .map(|o| if o == ORGAN_STEM { ORGAN_NONE } else { o })
+        .collect();
+    let t = measure(
+        &TraitsInput::new(&p.cloud.positions, &organ, &p.leaf, up),
+        &opts,
+    )
+    .unwrap();
+    assert_eq!(t.plant.leaf_count, p.truth.leaf_count);
+    assert!(t.plant.stem_height.is_none());
+    assert!(t.leaves.iter().all(|l| l.length.is_some()));
+    assert_eq!(t.units, "model units");
+    // Invalid options.
+    let o = TraitsOptions {
+        neighbors: 2,
+        ..TraitsOptions::default()
+    };
+    assert!(o.validate().is_err());
+}
