@@ -1,7 +1,11 @@
 //! Segmentation benchmarks on a 1M-point synthetic plant (plant points
 //! only, as after cleaning): the thesis's Euclidean region growing with a
-//! fixed radius (target: under 1 s on two cores, index build included),
-//! with the automatic radius, DBSCAN and k-means.
+//! fixed radius (target: under 1 s on two cores, from the raw points), with
+//! the automatic radius, DBSCAN and k-means.
+//!
+//! `cargo bench -p plantscan-core --bench segment -- 'euclidean_fixed|components|dbscan_'`
+//! runs the speed-target subset (the automatic-radius and k-means benches
+//! take minutes).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use plantscan_core::segment::{dbscan, euclidean, kmeans, radius};
@@ -54,11 +58,19 @@ fn bench(c: &mut Criterion) {
                 .unwrap()
         })
     });
-    g.bench_function("components_only", |b| b.iter(|| index.components(r)));
+    g.bench_function("components_grid", |b| {
+        b.iter(|| euclidean::components(black_box(pts), r))
+    });
+    g.bench_function("components_index_prebuilt", |b| {
+        b.iter(|| index.components(r))
+    });
     g.bench_function("euclidean_auto_radius", |b| {
         b.iter(|| {
             euclidean::segment(black_box(pts), &euclidean::EuclideanOptions::default()).unwrap()
         })
+    });
+    g.bench_function("dbscan_cluster_points", |b| {
+        b.iter(|| dbscan::cluster_points(black_box(pts), eps, dbscan::DEFAULT_MIN_PTS))
     });
     g.bench_function("dbscan_fixed_eps", |b| {
         b.iter(|| dbscan::segment(black_box(pts), &dopts).unwrap())

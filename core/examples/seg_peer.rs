@@ -5,6 +5,11 @@
 //! cargo run --release -p plantscan-core --example seg_peer -- CLOUD.PLY OUT_DIR [--eps E] [--min-pts M] [--repeat N]
 //! ```
 //!
+//! Timed (best of N): `dbscan::cluster_points` (grid DBSCAN from the raw
+//! points), `dbscan::segment` (+ stem/leaf mapping), `euclidean::components`
+//! (radius-graph components) and `euclidean::segment` — all with the
+//! given `eps`, none building a k-d tree.
+//!
 //! Prints one JSON object (parameters, best-of-N wall times in seconds) and
 //! writes `OUT_DIR/dbscan_labels.txt` (raw DBSCAN cluster per point, -1 =
 //! noise) and `OUT_DIR/euclidean_labels.txt` (radius-graph component per
@@ -77,16 +82,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     };
     drop(index);
-    // DBSCAN: index build + clustering (what the peers time), and the full
-    // segmentation with the stem/leaf mapping.
-    let (t_dbscan, clustering) = best_of(repeat, || {
-        let index = SpatialIndex::new(pts);
-        dbscan::cluster(pts, &index, eps, min_pts)
-    });
+    // DBSCAN: everything from the raw points to the labels (what the peers
+    // time: they build their k-d trees inside the call; plantscan builds
+    // its grid), and the full segmentation with the stem/leaf mapping.
+    let (t_dbscan, clustering) = best_of(repeat, || dbscan::cluster_points(pts, eps, min_pts));
     let dopts = dbscan::DbscanOptions::new(eps, min_pts);
     let (t_dbscan_seg, _) = best_of(repeat, || dbscan::segment(pts, &dopts).unwrap());
     // Euclidean clustering = radius-graph components at eps.
-    let (t_comp, comps) = best_of(repeat, || SpatialIndex::new(pts).components(eps));
+    let (t_comp, comps) = best_of(repeat, || euclidean::components(pts, eps));
     let eopts = euclidean::EuclideanOptions::with_radius(eps);
     let (t_eu_seg, seg) = best_of(repeat, || euclidean::segment(pts, &eopts).unwrap());
     write_labels(&out.join("dbscan_labels.txt"), &clustering.labels)?;

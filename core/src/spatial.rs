@@ -1219,7 +1219,7 @@ impl Grid {
 
 /// Lock-free find with path halving. Parents always point to smaller
 /// indices, so the forest stays acyclic under concurrent updates.
-fn uf_find(parent: &[AtomicU32], mut x: u32) -> u32 {
+pub(crate) fn uf_find(parent: &[AtomicU32], mut x: u32) -> u32 {
     loop {
         let p = parent[x as usize].load(Ordering::Relaxed);
         if p == x {
@@ -1239,7 +1239,7 @@ fn uf_find(parent: &[AtomicU32], mut x: u32) -> u32 {
 }
 
 /// Lock-free union: links the larger root under the smaller one.
-fn uf_union(parent: &[AtomicU32], a: u32, b: u32) {
+pub(crate) fn uf_union(parent: &[AtomicU32], a: u32, b: u32) {
     let (mut a, mut b) = (a, b);
     loop {
         a = uf_find(parent, a);

@@ -38,9 +38,10 @@
 //!
 //! # Speed
 //!
-//! Index build + components + mapping: about 1.1 CPU-seconds per million
-//! points, i.e. about 0.6 s on two idle cores (`cargo bench -p
-//! plantscan-core --bench segment`; numbers in `bench/README.md`).
+//! With a given radius no k-d tree is built: the components come from the
+//! exact grid of [`super::dbscan::cluster_points`] (every point a core
+//! point), then the mapping. Numbers (`cargo bench -p plantscan-core
+//! --bench segment`) in `bench/README.md`.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -128,16 +129,21 @@ pub(crate) fn up_axis(up: Option<Vector3<f64>>) -> Result<Vector3<f64>> {
 }
 
 /// Segments `points` by Euclidean region growing (see the
-/// [module docs](self)). Builds its own [`SpatialIndex`]; use
+/// [module docs](self)). With a given radius no k-d tree is built (the
+/// components come from the grid of [`super::dbscan::cluster_points`]);
+/// the automatic radius builds a [`SpatialIndex`]. Use
 /// [`segment_with_index`] to reuse one.
 ///
 /// An empty cloud gives an empty segmentation. Non-finite points are noise.
 pub fn segment(points: &[Point3<f64>], opts: &EuclideanOptions) -> Result<Segmentation> {
     opts.validate()?;
+    if opts.radius.is_some() {
+        return run(points, None, opts);
+    }
     let t = Instant::now();
     let index = SpatialIndex::new(points);
     let build = t.elapsed().as_secs_f64();
-    let mut seg = segment_with_index(points, &index, opts)?;
+    let mut seg = run(points, Some(&index), opts)?;
     seg.timings.insert("index".into(), build);
     *seg.timings.entry("total".into()).or_insert(0.0) += build;
     Ok(seg)
@@ -160,13 +166,27 @@ pub fn segment_with_index(
             points.len()
         )));
     }
+    run(points, Some(index), opts)
+}
+
+/// [`segment`] with an optional index (required for the automatic radius).
+fn run(
+    points: &[Point3<f64>],
+    index: Option<&SpatialIndex>,
+    opts: &EuclideanOptions,
+) -> Result<Segmentation> {
     let t0 = Instant::now();
     let mut notes = Vec::new();
     let mut parameters = BTreeMap::new();
     let mut timings = BTreeMap::new();
-    let radius = match opts.radius {
-        Some(r) => r,
-        None => {
+    let radius = match (opts.radius, index) {
+        (Some(r), _) => r,
+        (None, None) => {
+            return Err(Error::InvalidInput(
+                "the automatic radius needs a spatial index".into(),
+            ))
+        }
+        (None, Some(index)) => {
             let t = Instant::now();
             let choice = super::radius::auto_radius(index, opts.min_points);
             timings.insert("radius".into(), t.elapsed().as_secs_f64());
@@ -181,7 +201,13 @@ pub fn segment_with_index(
     parameters.insert("min_points".into(), opts.min_points as f64);
 
     let t = Instant::now();
-    let comps = index.components(radius);
+    // The grid's components equal the index's (tested); the index is only
+    // the fallback for clouds the grid does not cover.
+    let comps = match (super::dbscan::grid_components(points, radius), index) {
+        (Some(c), _) => c,
+        (None, Some(index)) => index.components(radius),
+        (None, None) => components(points, radius),
+    };
     timings.insert("components".into(), t.elapsed().as_secs_f64());
 
     let t = Instant::now();
@@ -191,7 +217,7 @@ pub fn segment_with_index(
     timings.insert("mapping".into(), t.elapsed().as_secs_f64());
     timings.insert("total".into(), t0.elapsed().as_secs_f64());
 
-    let not_indexed = points.len() - index.indexed_len();
+    let not_indexed = points.iter().filter(|p| !indexable(p)).count();
     if not_indexed > 0 {
         notes.push(format!(
             "{not_indexed} non-finite (or out-of-range) points were labelled noise"
@@ -202,6 +228,22 @@ pub fn segment_with_index(
     notes.append(&mut seg.notes);
     seg.notes = notes;
     Ok(seg)
+}
+
+/// Connected components of the radius graph at `r` (the Euclidean
+/// clustering before the `min_points` filter), exactly as
+/// [`SpatialIndex::components`] but without building a k-d tree: the grid
+/// of [`super::dbscan::cluster_points`] with every point a core point
+/// (falls back to the index where the grid does not apply).
+pub fn components(points: &[Point3<f64>], r: f64) -> Components {
+    super::dbscan::grid_components(points, r)
+        .unwrap_or_else(|| SpatialIndex::new(points).components(r))
+}
+
+/// Whether [`SpatialIndex`] indexes `p` (finite, below
+/// [`crate::spatial::MAX_COORDINATE`]).
+pub(crate) fn indexable(p: &Point3<f64>) -> bool {
+    p.iter().all(|c| c.abs() < crate::spatial::MAX_COORDINATE)
 }
 
 /// Cluster labels of radius-graph components, with components smaller than
