@@ -114,11 +114,11 @@ def main():
         },
     }
     rows = [
-        ("DBSCAN", "plantscan (index + DBSCAN)", ps["dbscan_seconds"], ps["dbscan_seconds"]),
+        ("DBSCAN", "plantscan cluster_points (grid)", ps["dbscan_seconds"], ps["dbscan_seconds"]),
         ("DBSCAN", "plantscan segment (+ stem/leaf mapping)", ps["dbscan_segment_seconds"], ps["dbscan_seconds"]),
         ("DBSCAN", "Open3D cluster_dbscan", t_o3d, ps["dbscan_seconds"]),
         ("DBSCAN", "scikit-learn DBSCAN (kd_tree, n_jobs=-1)", t_sk, ps["dbscan_seconds"]),
-        ("Euclidean", "plantscan (index + components)", ps["euclidean_components_seconds"], ps["euclidean_components_seconds"]),
+        ("Euclidean", "plantscan components (grid)", ps["euclidean_components_seconds"], ps["euclidean_components_seconds"]),
         ("Euclidean", "plantscan segment (+ stem/leaf mapping)", ps["euclidean_segment_seconds"], ps["euclidean_components_seconds"]),
         ("Euclidean", "Open3D cluster_dbscan(min_points=1)", t_o3d1, ps["euclidean_components_seconds"]),
         ("Euclidean", "scikit-learn DBSCAN(min_samples=1)", t_sk1, ps["euclidean_components_seconds"]),
@@ -139,6 +139,13 @@ def main():
     print(f"Euclidean components: plantscan {e['clusters']['plantscan']}, Open3D {e['clusters']['open3d']}, "
           f"sklearn {e['clusters']['sklearn']}; ARI plantscan vs sklearn {e['ari_plantscan_sklearn']:.6f}, "
           f"Open3D vs sklearn {e['ari_open3d_sklearn']:.6f}")
+    for task, ours, peers in [
+        ("DBSCAN", ps["dbscan_seconds"], [("Open3D", t_o3d), ("scikit-learn", t_sk)]),
+        ("Euclidean", ps["euclidean_components_seconds"], [("Open3D", t_o3d1), ("scikit-learn", t_sk1)]),
+    ]:
+        ratios = ", ".join(f"{t / ours:.1f}x faster than {name}" for name, t in peers)
+        verdict = "OK" if all(t / ours >= 5.0 for _, t in peers) else "BELOW 5x"
+        print(f"RATIO {task}: plantscan {ratios} [{verdict}]")
     print("JSON " + json.dumps(res))
 
 
