@@ -24,7 +24,8 @@ use clap::{Parser, Subcommand};
     plantscan synth --species maize --out maize/    write a synthetic maize plant with ground truth\n  \
     plantscan info maize/plant.ply                  what is in a cloud\n  \
     plantscan clean maize/plant.ply --out clean.ply remove ground, pot and outliers\n  \
-    plantscan segment maize/plant.ply --out seg/    stem and leaves, every point labelled\n\n\
+    plantscan segment maize/plant.ply --out seg/    stem and leaves, every point labelled\n  \
+    plantscan measure maize/plant.ply --out m/      leaf length/width, stem height, leaf count\n\n\
     Exit codes: 0 success, 1 internal error, 2 bad usage or option, 3 unreadable or invalid input,\n\
     4 output refused or not writable.")]
 struct Cli {
@@ -56,6 +57,9 @@ enum Command {
     Clean(commands::clean::Args),
     /// Segment a cloud into stem and individual leaves (every point labelled).
     Segment(commands::segment::Args),
+    /// Measure plant traits: clean, segment, then leaf length/width, stem
+    /// height, plant height, leaf count (traits.json, traits.csv).
+    Measure(commands::measure::Args),
     /// Describe a point-cloud file: format, points, attributes, extent, spacing.
     Info(commands::info::Args),
     /// Run the whole pipeline on a built-in synthetic plant; no input needed.
@@ -104,6 +108,7 @@ fn main() -> ExitCode {
         Command::Synth(a) => commands::synth::run(a, g),
         Command::Clean(a) => commands::clean::run(a, g),
         Command::Segment(a) => commands::segment::run(a, g),
+        Command::Measure(a) => commands::measure::run(a, g),
         Command::Info(a) => commands::info::run(a, g),
         Command::Demo(a) => commands::demo::run(a, g),
     };

@@ -3,6 +3,7 @@
 pub mod clean;
 pub mod demo;
 pub mod info;
+pub mod measure;
 pub mod segment;
 pub mod synth;
 

@@ -324,19 +324,33 @@ pub fn report_json(
     })
 }
 
-/// Runs the command.
-pub fn run(a: Args, g: Global) -> Result<()> {
-    let opts = options(&a)?;
-    let ply = a.out.join(PLY_NAME);
-    let report = a.out.join(JSON_NAME);
-    check_outputs(&a.cloud, &[&ply, &report])?;
+/// The input cloud (every row, non-finite ones kept in place), what the
+/// reader reported, and the pipeline's result, with stage timings.
+pub struct Segmented {
+    /// The input cloud as read ([`NonFinitePolicy::Keep`]).
+    pub cloud: PointCloud,
+    /// What the reader reported.
+    pub read: ReadReport,
+    /// The pipeline's result (labels in input order).
+    pub result: PipelineResult,
+    /// Seconds spent reading.
+    pub read_s: f64,
+    /// Seconds spent in the pipeline.
+    pub pipeline_s: f64,
+}
 
+/// Reads `input` keeping non-finite rows in place and runs the pipeline.
+pub fn read_and_segment(
+    input: &Path,
+    opts: &SegmentPipelineOptions,
+    g: Global,
+) -> Result<Segmented> {
     let stage = Stage::start("reading", g.quiet);
     let ropts = ReadOptions {
         non_finite: NonFinitePolicy::Keep,
         ..Default::default()
     };
-    let (cloud, read) = super::read_input_with(&a.cloud, &ropts)?;
+    let (cloud, read) = super::read_input_with(input, &ropts)?;
     let read_s = stage.done();
 
     let stage = Stage::start(
@@ -347,45 +361,85 @@ pub fn run(a: Args, g: Global) -> Result<()> {
         },
         g.quiet,
     );
-    let r =
-        pipeline::segment_cloud(&cloud, &opts).with_context(|| a.cloud.display().to_string())?;
-    let seg_s = stage.done();
+    let result =
+        pipeline::segment_cloud(&cloud, opts).with_context(|| input.display().to_string())?;
+    let pipeline_s = stage.done();
+    Ok(Segmented {
+        cloud,
+        read,
+        result,
+        read_s,
+        pipeline_s,
+    })
+}
 
+/// Writes `DIR/segmented.ply` and `DIR/segmentation.json` (creating `dir`),
+/// never over `input`; returns the report's text. `command` names the
+/// command in the PLY comment.
+pub fn write_segment_outputs(
+    input: &Path,
+    dir: &Path,
+    ascii: bool,
+    command: &str,
+    opts: &SegmentPipelineOptions,
+    s: &Segmented,
+    g: Global,
+) -> Result<String> {
+    let ply = dir.join(PLY_NAME);
+    let report = dir.join(JSON_NAME);
+    let r = &s.result;
     let stage = Stage::start("writing", g.quiet);
-    std::fs::create_dir_all(&a.out).map_err(|e| Error::io(&a.out, e))?;
-    let out_cloud = labelled_cloud(&cloud, &r.segmentation);
-    let wopts = WriteOptions {
-        encoding: if a.ascii {
-            PlyEncoding::Ascii
-        } else {
-            PlyEncoding::BinaryLittleEndian
-        },
-        protect: vec![a.cloud.clone()],
-        comments: vec![format!(
-            "plantscan segment ({}) of {}",
-            r.segmentation.method,
-            a.cloud
-                .file_name()
-                .map(|s| s.to_string_lossy())
-                .unwrap_or_default()
-        )],
-    };
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let out_cloud = labelled_cloud(&s.cloud, &r.segmentation);
+    let wopts = write_options(input, ascii, command, &r.segmentation.method);
     io::write_ply_cloud(&ply, &out_cloud, &wopts)?;
     drop(out_cloud);
     let write_ply_s = stage.done();
     let seconds = json!({
-        "read": read_s,
+        "read": s.read_s,
         "clean": r.timings.get("clean"),
         "segment": r.timings.get("segment"),
-        "pipeline": seg_s,
+        "pipeline": s.pipeline_s,
         "write_cloud": write_ply_s,
     });
-    let doc = report_json(&a.cloud, &read, &opts, &r, (&ply, &report), seconds);
+    let doc = report_json(input, &s.read, opts, r, (&ply, &report), seconds);
     let text = serde_json::to_string_pretty(&doc)?;
     io::write_atomic(&report, &wopts.protect, |w| {
         w.write_all(text.as_bytes())?;
         w.write_all(b"\n")
     })?;
+    Ok(text)
+}
+
+/// Write options protecting `input`, with a comment naming the command.
+pub fn write_options(input: &Path, ascii: bool, command: &str, method: &str) -> WriteOptions {
+    WriteOptions {
+        encoding: if ascii {
+            PlyEncoding::Ascii
+        } else {
+            PlyEncoding::BinaryLittleEndian
+        },
+        protect: vec![input.to_path_buf()],
+        comments: vec![format!(
+            "plantscan {command} ({method}) of {}",
+            input
+                .file_name()
+                .map(|s| s.to_string_lossy())
+                .unwrap_or_default()
+        )],
+    }
+}
+
+/// Runs the command.
+pub fn run(a: Args, g: Global) -> Result<()> {
+    let opts = options(&a)?;
+    let ply = a.out.join(PLY_NAME);
+    let report = a.out.join(JSON_NAME);
+    check_outputs(&a.cloud, &[&ply, &report])?;
+    let s = read_and_segment(&a.cloud, &opts, g)?;
+    let text = write_segment_outputs(&a.cloud, &a.out, a.ascii, "segment", &opts, &s, g)?;
+    let r = &s.result;
+    let seg_s = s.pipeline_s;
 
     if g.json {
         return super::print_text(&text);
