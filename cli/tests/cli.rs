@@ -147,6 +147,30 @@ fn demo_runs_and_reports() {
     assert!(sg["leaf_count"].as_u64().unwrap() > 0, "{sg}");
     assert!(sg["ari_plant_points"].as_f64().unwrap() > 0.5, "{sg}");
     assert!(sg["organ_accuracy_pct"].as_f64().unwrap() > 90.0, "{sg}");
+    // Traits next to the truth: one row per truth leaf, matched leaves
+    // measured; plant height within 10 % (measured 0.0 % on this plant).
+    let tr = &v["traits"];
+    assert_eq!(tr["units"], "cm");
+    assert_eq!(tr["leaf_count"], sg["leaf_count"]);
+    let rows = tr["leaves"].as_array().unwrap();
+    assert_eq!(
+        rows.len() as u64,
+        v["truth"]["leaf_count"].as_u64().unwrap()
+    );
+    let matched: Vec<_> = rows.iter().filter(|r| !r["id"].is_null()).collect();
+    assert!(matched.len() * 2 >= rows.len(), "{tr}");
+    for r in matched {
+        assert!(r["length"].as_f64().unwrap() > 0.0, "{r}");
+        assert!(r["length_truth"].as_f64().unwrap() > 0.0, "{r}");
+    }
+    let (ph, pt) = (
+        tr["plant_height"].as_f64().unwrap(),
+        tr["plant_height_truth"].as_f64().unwrap(),
+    );
+    assert!(
+        (ph - pt).abs() < 0.1 * pt,
+        "plant height {ph} vs truth {pt}"
+    );
     // --quiet prints nothing; --out writes the segmented cloud.
     let dir = tempfile::tempdir().unwrap();
     let out = plantscan(&[
@@ -555,4 +579,233 @@ fn segment_keeps_non_finite_rows_in_place() {
         assert_eq!(r.dropped_indices, bad.to_vec());
         assert_eq!(back.len(), c.len() - bad.len());
     }
+}
+
+// ---------------------------------------------------------------------------
+// plantscan measure
+
+fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).expect("valid JSON file")
+}
+
+#[test]
+fn measure_writes_segmentation_and_traits() {
+    let dir = tempfile::tempdir().unwrap();
+    let cloud = synth_plant(dir.path(), "tomato", "12000", &[]);
+    let out = dir.path().join("m").join("traits");
+    let t = json(&plantscan(&[
+        "--json",
+        "measure",
+        p(&cloud),
+        "--out",
+        p(&out),
+        "--units",
+        "mm",
+    ]));
+    for f in [
+        "segmented.ply",
+        "segmentation.json",
+        "traits.json",
+        "traits.csv",
+    ] {
+        assert!(out.join(f).is_file(), "{f} written");
+    }
+    // stdout is traits.json; the segmentation outputs keep their contract.
+    assert_eq!(read_json(&out.join("traits.json")), t);
+    let sj = read_json(&out.join("segmentation.json"));
+    let (organ, leaf) = check_segment_output(&cloud, &out, &sj);
+    assert_eq!(t["units"], "cm");
+    assert_eq!(t["scale_cm_per_unit"], 0.1);
+    // Leaf ids are segmented.ply's leaf values, with their point counts.
+    let leaves = t["leaves"].as_array().unwrap();
+    assert!(!leaves.is_empty());
+    assert_eq!(
+        t["plant"]["leaf_count"].as_u64().unwrap() as usize,
+        leaves.len()
+    );
+    let ply_ids: std::collections::BTreeSet<i64> =
+        leaf.iter().copied().filter(|&l| l > 0).collect();
+    assert_eq!(leaves.len(), ply_ids.len(), "every segmented leaf measured");
+    for l in leaves {
+        let id = l["id"].as_i64().unwrap();
+        assert!(ply_ids.contains(&id), "leaf {id} in segmented.ply");
+        let n = leaf.iter().filter(|&&x| x == id).count() as u64;
+        assert_eq!(l["points"].as_u64().unwrap(), n, "leaf {id} points");
+        for k in ["length", "width", "length_thesis", "width_thesis"] {
+            assert!(l[k].as_f64().is_some_and(|v| v > 0.0), "leaf {id} {k}: {l}");
+        }
+        assert!(l["area"].is_null());
+        assert!(l["stipule"].is_array() && l["apex"].is_array());
+    }
+    let stem = organ.iter().filter(|&&o| o == 1).count() as u64;
+    assert_eq!(t["plant"]["stem_points"].as_u64().unwrap(), stem);
+    assert!(t["plant"]["plant_height"].as_f64().unwrap() > 0.0);
+
+    // traits.csv: header with units, one plant row, one row per leaf.
+    let csv = std::fs::read_to_string(out.join("traits.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().map(|l| l.split(',').collect()).collect();
+    let header = &rows[0];
+    assert_eq!(header[0], "kind");
+    assert!(header.contains(&"length_cm") && header.contains(&"stem_height_cm"));
+    assert!(rows.iter().all(|r| r.len() == header.len()), "rectangular");
+    assert_eq!(rows.iter().filter(|r| r[0] == "plant").count(), 1);
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let leaf_rows: Vec<&Vec<&str>> = rows.iter().filter(|r| r[0] == "leaf").collect();
+    assert_eq!(leaf_rows.len(), leaves.len());
+    for (r, l) in leaf_rows.iter().zip(leaves) {
+        assert_eq!(r[col("id")], l["id"].to_string());
+        let v: f64 = r[col("length_cm")].parse().unwrap();
+        assert_eq!(v, l["length"].as_f64().unwrap());
+    }
+    let plant_row = rows.iter().find(|r| r[0] == "plant").unwrap();
+    assert_eq!(
+        plant_row[col("leaf_count")],
+        t["plant"]["leaf_count"].to_string()
+    );
+
+    // --units mm and --scale 0.1 describe the same scale.
+    let out2 = dir.path().join("scaled");
+    ok(&plantscan(&[
+        "--quiet",
+        "measure",
+        p(&cloud),
+        "--out",
+        p(&out2),
+        "--scale",
+        "0.1",
+    ]));
+    let mut a = read_json(&out.join("traits.json"));
+    let mut b = read_json(&out2.join("traits.json"));
+    // Timings differ between runs; everything else must not.
+    a["method"]["timings"] = serde_json::Value::Null;
+    b["method"]["timings"] = serde_json::Value::Null;
+    assert_eq!(a, b);
+
+    // Without a scale, model units, said so; lengths 10× the mm→cm ones.
+    let out3 = dir.path().join("model");
+    let text = ok(&plantscan(&["measure", p(&cloud), "--out", p(&out3)]));
+    assert!(text.contains("model units"), "{text}");
+    let m = read_json(&out3.join("traits.json"));
+    assert_eq!(m["units"], "model units");
+    assert!(m["scale_cm_per_unit"].is_null());
+    let (l0, l1) = (&leaves[0], &m["leaves"][0]);
+    let ratio = l1["length"].as_f64().unwrap() / l0["length"].as_f64().unwrap();
+    assert!((ratio - 10.0).abs() < 1e-9, "{ratio}");
+    let csv = std::fs::read_to_string(out3.join("traits.csv")).unwrap();
+    assert!(csv.lines().next().unwrap().contains("length_units"));
+    assert!(
+        text.contains(&format!("{} leaves", m["plant"]["leaf_count"])),
+        "{text}"
+    );
+}
+
+#[test]
+fn measure_usage_input_and_output_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let cloud = synth_plant(dir.path(), "chilli", "4000", &[]);
+    let out = dir.path().join("m");
+    let code = |extra: &[&str]| {
+        let mut args = vec!["measure", p(&cloud), "--out", p(&out)];
+        args.extend_from_slice(extra);
+        let o = plantscan(&args);
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    for bad in [
+        &["--scale", "0.1", "--units", "mm"][..],
+        &["--scale", "0"],
+        &["--scale", "-1"],
+        &["--scale", "nan"],
+        &["--scale", "inf"],
+        &["--units", "inch"],
+        &["--up", "0,0,0"],
+        &["--method", "spectral"],
+    ] {
+        let (c, err) = code(bad);
+        assert_eq!(c, Some(2), "{bad:?}: {err}");
+    }
+    assert!(code(&["--scale", "0"]).1.contains("scale"));
+    assert!(!out.exists(), "nothing written on usage errors");
+
+    // Unreadable / invalid input → 3, naming the file.
+    let missing = dir.path().join("missing.ply");
+    let o = plantscan(&["measure", p(&missing), "--out", p(&out)]);
+    assert_eq!(o.status.code(), Some(3));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing.ply"));
+    let one = dir.path().join("one.xyz");
+    std::fs::write(&one, b"1 2 3\n").unwrap();
+    let o = plantscan(&["measure", p(&one), "--out", p(&out)]);
+    assert_eq!(o.status.code(), Some(3));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("one.xyz"));
+    assert!(!out.join("traits.json").exists());
+
+    // An output over the input → 4, input untouched, nothing written.
+    let folder = cloud.parent().unwrap().to_path_buf();
+    for name in [
+        "segmented.ply",
+        "segmentation.json",
+        "traits.json",
+        "traits.csv",
+    ] {
+        let input = folder.join(name);
+        std::fs::copy(&cloud, &input).unwrap();
+        let before = std::fs::read(&input).unwrap();
+        let o = plantscan(&["measure", p(&input), "--out", p(&folder)]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(4), "{name}: {err}");
+        assert!(err.contains(name), "{err}");
+        assert_eq!(std::fs::read(&input).unwrap(), before, "{name} untouched");
+        std::fs::remove_file(&input).unwrap();
+        for f in ["segmented.ply", "traits.json", "traits.csv"] {
+            assert!(!folder.join(f).exists(), "{name}: {f} not written");
+        }
+    }
+}
+
+#[test]
+fn measure_keeps_non_finite_rows_and_leaf_ids() {
+    let dir = tempfile::tempdir().unwrap();
+    let cloud = synth_plant(dir.path(), "tomato", "8000", &[]);
+    let mut c = read_all(&cloud);
+    let bad = [0usize, 5, 2000, c.len() - 1];
+    for &i in &bad {
+        c.positions[i].y = f64::NAN;
+    }
+    let input = dir.path().join("nan.ply");
+    write_ply_cloud(&input, &c, &WriteOptions::default()).unwrap();
+    let out = dir.path().join("m");
+    let t = json(&plantscan(&[
+        "--json",
+        "measure",
+        p(&input),
+        "--out",
+        p(&out),
+        "--units",
+        "cm",
+    ]));
+    let sj = read_json(&out.join("segmentation.json"));
+    assert_eq!(sj["points"]["non_finite"], bad.len());
+    let (organ, leaf) = check_segment_output(&input, &out, &sj);
+    for &i in &bad {
+        assert_eq!((organ[i], leaf[i]), (0, 0));
+    }
+    let ids: Vec<i64> = t["leaves"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l["id"].as_i64().unwrap())
+        .collect();
+    let seg_ids: Vec<i64> = sj["leaves"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l["id"].as_i64().unwrap())
+        .collect();
+    assert_eq!(ids, seg_ids);
+    assert_eq!(
+        t["plant"]["leaf_points"].as_u64().unwrap(),
+        sj["points"]["leaf"].as_u64().unwrap()
+    );
 }

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use plantscan_core::io::{self, WriteOptions};
-use plantscan_core::metrics::adjusted_rand_index;
+use plantscan_core::metrics::{adjusted_rand_index, match_instances};
 use plantscan_core::pipeline::{self, SegmentPipelineOptions};
 use plantscan_core::segment::{ORGAN_LEAF, ORGAN_STEM};
 use plantscan_core::synth::{self, Species, SynthOptions};
@@ -114,6 +114,46 @@ pub fn run(a: Args, g: Global) -> Result<()> {
         .acos()
         .to_degrees();
 
+    // Traits of the segmented plant, in cm (the synthetic cloud's scale is
+    // known), leaves matched to the truth by IoU over their points.
+    let stage = Stage::start("measuring traits", g.quiet);
+    let traits =
+        super::measure::measure_segmented(&plant.cloud, &result, Some(1.0 / t.frame.scale))?;
+    let traits_s = stage.done();
+    let leaf_label = |organ: &[u8], leaf: &[u32]| -> Vec<i64> {
+        organ
+            .iter()
+            .zip(leaf)
+            .map(|(&o, &l)| if o == ORGAN_LEAF { l as i64 } else { 0 })
+            .collect()
+    };
+    let matching = match_instances(
+        &leaf_label(&plant.organ, &plant.leaf),
+        &leaf_label(&seg.organ, &seg.leaf),
+        Some(0),
+    );
+    let leaf_rows: Vec<serde_json::Value> = t
+        .leaves
+        .iter()
+        .map(|lt| {
+            let m = matching.matches.iter().find(|m| m.truth == lt.id as i64);
+            let pred = m.and_then(|m| m.pred);
+            let l = pred.and_then(|id| traits.leaves.iter().find(|l| l.id as i64 == id));
+            json!({
+                "truth_id": lt.id,
+                "id": pred,
+                "iou": m.map(|m| m.iou),
+                "length": l.and_then(|l| l.length),
+                "width": l.and_then(|l| l.width),
+                "length_thesis": l.and_then(|l| l.length_thesis),
+                "width_thesis": l.and_then(|l| l.width_thesis),
+                "partial": l.map(|l| l.partial),
+                "length_truth": lt.length,
+                "width_truth": lt.flattened_width,
+            })
+        })
+        .collect();
+
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create output folder {}", dir.display()))?;
@@ -158,7 +198,17 @@ pub fn run(a: Args, g: Global) -> Result<()> {
             "leaf_points": result.counts.leaf,
             "up_source": result.up_origin,
         },
-        "seconds": {"synth": synth_s, "clean": clean_s, "segment": segment_s, "pipeline": pipeline_s},
+        "traits": {
+            "units": traits.units,
+            "stem_height": traits.plant.stem_height,
+            "stem_height_truth": t.stem_height,
+            "plant_height": traits.plant.plant_height,
+            "plant_height_truth": t.plant_height,
+            "leaf_count": traits.plant.leaf_count,
+            "leaf_count_truth": t.leaf_count,
+            "leaves": leaf_rows,
+        },
+        "seconds": {"synth": synth_s, "clean": clean_s, "segment": segment_s, "pipeline": pipeline_s, "traits": traits_s},
         "out": a.out,
     });
     if g.json {
@@ -223,6 +273,43 @@ pub fn run(a: Args, g: Global) -> Result<()> {
         "  stem points {}, leaf points {}",
         result.counts.stem, result.counts.leaf
     );
+    println!();
+    println!("traits (cm) {traits_s:.2} s");
+    let f = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |x| format!("{x:.2}"));
+    println!(
+        "  stem height {} (truth {:.2}), plant height {} (truth {:.2}), {} leaves (truth {})",
+        f(traits.plant.stem_height),
+        t.stem_height,
+        f(traits.plant.plant_height),
+        t.plant_height,
+        traits.plant.leaf_count,
+        t.leaf_count
+    );
+    println!(
+        "  {:>5} {:>4} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}  partial",
+        "truth", "leaf", "length", "truth", "len_th", "width", "truth", "wid_th"
+    );
+    for r in &leaf_rows {
+        let g = |k: &str| f(r[k].as_f64());
+        println!(
+            "  {:>5} {:>4} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}  {}",
+            r["truth_id"].as_u64().unwrap_or(0),
+            r["id"]
+                .as_i64()
+                .map_or_else(|| "-".to_string(), |v| v.to_string()),
+            g("length"),
+            g("length_truth"),
+            g("length_thesis"),
+            g("width"),
+            g("width_truth"),
+            g("width_thesis"),
+            if r["partial"].as_bool() == Some(true) {
+                "yes"
+            } else {
+                ""
+            }
+        );
+    }
     if let Some(dir) = &a.out {
         println!();
         println!(
