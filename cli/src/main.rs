@@ -57,8 +57,7 @@ enum Command {
     Clean(commands::clean::Args),
     /// Segment a cloud into stem and individual leaves (every point labelled).
     Segment(commands::segment::Args),
-    /// Measure plant traits: clean, segment, then leaf length/width, stem
-    /// height, plant height, leaf count (traits.json, traits.csv).
+    /// Measure traits: leaf length/width, stem and plant height, leaf count.
     Measure(commands::measure::Args),
     /// Describe a point-cloud file: format, points, attributes, extent, spacing.
     Info(commands::info::Args),
