@@ -14,6 +14,7 @@
 //! the candidate automatic-radius and automatic-eps rules.
 
 use plantscan_core::metrics::adjusted_rand_index;
+use plantscan_core::segment::auto;
 use plantscan_core::segment::euclidean::NOISE;
 use plantscan_core::segment::radius::{self, plant_ari, truth_labels};
 use plantscan_core::segment::{dbscan, euclidean, kmeans};
@@ -51,7 +52,9 @@ fn noise_singletons(labels: &[u32]) -> Vec<i64> {
 }
 
 /// Methods of the main table.
-const METHODS: [&str; 6] = [
+const METHODS: [&str; 8] = [
+    "auto",
+    "auto-up-known",
     "euclidean-auto",
     "euclidean-best-r",
     "dbscan-auto",
@@ -82,7 +85,18 @@ fn evaluate(p: &synth::SynthPlant) -> Vec<f64> {
     let km = kmeans::segment(pts, &kmeans::KmeansOptions::default()).unwrap();
     let k_true = p.truth.leaf_count + 1;
     let km_true = kmeans::segment(pts, &kmeans::KmeansOptions::with_k(k_true)).unwrap();
+    let au = auto::segment(&p.cloud, &auto::AutoOptions::default()).unwrap();
+    let au_known = auto::segment(
+        &p.cloud,
+        &auto::AutoOptions {
+            up: Some(p.truth.frame.up),
+            ..Default::default()
+        },
+    )
+    .unwrap();
     vec![
+        plant_ari(&au, &p.organ, &p.leaf).unwrap(),
+        plant_ari(&au_known, &p.organ, &p.leaf).unwrap(),
         plant_ari(&eu, &p.organ, &p.leaf).unwrap(),
         best.ari,
         plant_ari(&db, &p.organ, &p.leaf).unwrap(),
