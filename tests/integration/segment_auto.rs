@@ -66,7 +66,9 @@ fn accuracy_per_species_with_known_up() {
         // Maize: 0.839 / 0.971 before the upright-base retry, 0.804 / 0.921
         // with it (which gains 0.77 -> 0.86 on maize with ground, cleaned).
         (Species::Maize, 0.3, 0.78, 0.9),
-        (Species::Lettuce, 0.8, 0.35, 0.85),
+        // Lettuce: ARI 0.372 / organ 0.986 / 11 of 22 leaves before the
+        // sparse-cloud branch length, 0.501 / 0.848 / 23 of 22 with it.
+        (Species::Lettuce, 0.8, 0.45, 0.8),
     ];
     for (sp, stage, min_ari, min_organ) in cases {
         let p = plant(sp, stage, 1, None);

@@ -551,7 +551,15 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
     parameters.insert("stem_diameter".into(), stem_d);
 
     // 6. Simplification.
-    let l_min = opts.min_branch_bins * delta;
+    // Sparse clouds (few points per organ): the shortest branch kept is
+    // at most 5 % of the plant's geodesic extent, but never below 2 bins.
+    let g_max = g
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite())
+        .fold(0.0, f64::max);
+    let l_min = (opts.min_branch_bins * delta).min((0.05 * g_max).max(2.0 * delta));
+    parameters.insert("min_branch_length".into(), l_min);
     let tree = skeleton::simplify(&sk, l_min, opts.min_branch_points as u32);
     parameters.insert("branches".into(), tree.alive.len() as f64);
     lap("skeleton", &mut timings);
