@@ -336,16 +336,7 @@ pub fn knee(sorted: &[f64]) -> Option<f64> {
 /// `eps` builds a [`SpatialIndex`].
 pub fn segment(points: &[Point3<f64>], opts: &DbscanOptions) -> Result<Segmentation> {
     opts.validate()?;
-    if opts.eps.is_some() {
-        return run(points, None, opts);
-    }
-    let t = Instant::now();
-    let index = SpatialIndex::new(points);
-    let build = t.elapsed().as_secs_f64();
-    let mut seg = run(points, Some(&index), opts)?;
-    seg.timings.insert("index".into(), build);
-    *seg.timings.entry("total".into()).or_insert(0.0) += build;
-    Ok(seg)
+    super::with_optional_index(points, opts.eps.is_none(), |index| run(points, index, opts))
 }
 
 /// [`segment`] with a prebuilt index over the same `points`.
@@ -355,13 +346,7 @@ pub fn segment_with_index(
     opts: &DbscanOptions,
 ) -> Result<Segmentation> {
     opts.validate()?;
-    if index.len() != points.len() {
-        return Err(Error::InvalidInput(format!(
-            "spatial index covers {} points but {} were given",
-            index.len(),
-            points.len()
-        )));
-    }
+    super::check_index(points, index)?;
     run(points, Some(index), opts)
 }
 

@@ -137,16 +137,9 @@ pub(crate) fn up_axis(up: Option<Vector3<f64>>) -> Result<Vector3<f64>> {
 /// An empty cloud gives an empty segmentation. Non-finite points are noise.
 pub fn segment(points: &[Point3<f64>], opts: &EuclideanOptions) -> Result<Segmentation> {
     opts.validate()?;
-    if opts.radius.is_some() {
-        return run(points, None, opts);
-    }
-    let t = Instant::now();
-    let index = SpatialIndex::new(points);
-    let build = t.elapsed().as_secs_f64();
-    let mut seg = run(points, Some(&index), opts)?;
-    seg.timings.insert("index".into(), build);
-    *seg.timings.entry("total".into()).or_insert(0.0) += build;
-    Ok(seg)
+    super::with_optional_index(points, opts.radius.is_none(), |index| {
+        run(points, index, opts)
+    })
 }
 
 /// [`segment`] with a prebuilt index over the same `points`.
@@ -159,13 +152,7 @@ pub fn segment_with_index(
     opts: &EuclideanOptions,
 ) -> Result<Segmentation> {
     opts.validate()?;
-    if index.len() != points.len() {
-        return Err(Error::InvalidInput(format!(
-            "spatial index covers {} points but {} were given",
-            index.len(),
-            points.len()
-        )));
-    }
+    super::check_index(points, index)?;
     run(points, Some(index), opts)
 }
 

@@ -19,6 +19,41 @@ pub mod radius;
 
 use nalgebra::Point3;
 
+use crate::error::{Error, Result};
+use crate::spatial::SpatialIndex;
+
+/// Runs a method body `run` on `points`, building a k-d tree over them
+/// first only when `needs_index` (automatic radius or eps); the build time
+/// is added to the timings as `index` and to `total`.
+pub(crate) fn with_optional_index(
+    points: &[Point3<f64>],
+    needs_index: bool,
+    run: impl FnOnce(Option<&SpatialIndex>) -> Result<Segmentation>,
+) -> Result<Segmentation> {
+    if !needs_index {
+        return run(None);
+    }
+    let t = std::time::Instant::now();
+    let index = SpatialIndex::new(points);
+    let build = t.elapsed().as_secs_f64();
+    let mut seg = run(Some(&index))?;
+    seg.timings.insert("index".into(), build);
+    *seg.timings.entry("total".into()).or_insert(0.0) += build;
+    Ok(seg)
+}
+
+/// Checks that a prebuilt `index` covers `points`.
+pub(crate) fn check_index(points: &[Point3<f64>], index: &SpatialIndex) -> Result<()> {
+    if index.len() != points.len() {
+        return Err(Error::InvalidInput(format!(
+            "spatial index covers {} points but {} were given",
+            index.len(),
+            points.len()
+        )));
+    }
+    Ok(())
+}
+
 /// Organ code of a point: background, removed or noise.
 pub const ORGAN_NONE: u8 = 0;
 /// Organ code of a point: stem (incl. petioles and branches).
