@@ -16,7 +16,7 @@
 use plantscan_core::metrics::adjusted_rand_index;
 use plantscan_core::segment::auto;
 use plantscan_core::segment::euclidean::NOISE;
-use plantscan_core::segment::radius::{self, plant_ari, truth_labels};
+use plantscan_core::segment::radius::{self, cluster_labels, plant_ari, truth_labels};
 use plantscan_core::segment::{dbscan, euclidean, kmeans};
 use plantscan_core::spatial::SpatialIndex;
 use plantscan_core::synth::{self, Species, SynthOptions};
@@ -35,20 +35,6 @@ fn mean(v: &[f64]) -> f64 {
     } else {
         v.iter().sum::<f64>() / v.len() as f64
     }
-}
-
-fn noise_singletons(labels: &[u32]) -> Vec<i64> {
-    labels
-        .iter()
-        .enumerate()
-        .map(|(i, &l)| {
-            if l == NOISE {
-                -(i as i64) - 1
-            } else {
-                l as i64
-            }
-        })
-        .collect()
 }
 
 /// Methods of the main table.
@@ -79,7 +65,7 @@ fn evaluate(p: &synth::SynthPlant) -> Vec<f64> {
         .into_iter()
         .map(|e| {
             let c = dbscan::cluster(pts, &index, e, dbscan::DEFAULT_MIN_PTS);
-            adjusted_rand_index(&truth, &noise_singletons(&c.labels))
+            adjusted_rand_index(&truth, &cluster_labels(&c.labels))
         })
         .fold(f64::NEG_INFINITY, f64::max);
     let km = kmeans::segment(pts, &kmeans::KmeansOptions::default()).unwrap();
@@ -196,7 +182,7 @@ fn study() {
                                 .map(|&l| if l >= keep { NOISE } else { l })
                                 .collect();
                             let kept: usize = c.sizes[..keep as usize].iter().sum();
-                            let a = adjusted_rand_index(&truth, &noise_singletons(&lab));
+                            let a = adjusted_rand_index(&truth, &cluster_labels(&lab));
                             (a, keep as usize, 1.0 - kept as f64 / n)
                         })
                         .collect();
@@ -262,7 +248,7 @@ fn study() {
                     let kd = dbscan::k_distances(&index, mp - 1, 20_000);
                     let ari_eps = |e: f64| {
                         let c = dbscan::cluster(pts, &index, e, mp);
-                        adjusted_rand_index(&truth, &noise_singletons(&c.labels))
+                        adjusted_rand_index(&truth, &cluster_labels(&c.labels))
                     };
                     let mut ev = vec![radius::log_space(1.2 * s, 8.0 * s, 40)
                         .into_iter()

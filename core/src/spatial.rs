@@ -279,28 +279,7 @@ impl SpatialIndex {
             "SpatialIndex supports fewer than 2^32 - 1 points"
         );
         // Bounding box of the indexable points.
-        let (lo, hi) = points
-            .par_iter()
-            .filter(|p| indexable(p))
-            .fold(
-                || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
-                |(mut lo, mut hi), p| {
-                    for k in 0..3 {
-                        lo[k] = lo[k].min(p[k]);
-                        hi[k] = hi[k].max(p[k]);
-                    }
-                    (lo, hi)
-                },
-            )
-            .reduce(
-                || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
-                |(a, b), (c, d)| {
-                    (
-                        [a[0].min(c[0]), a[1].min(c[1]), a[2].min(c[2])],
-                        [b[0].max(d[0]), b[1].max(d[1]), b[2].max(d[2])],
-                    )
-                },
-            );
+        let (lo, hi) = bounds_where(points, indexable);
         let scale: [f64; 3] = std::array::from_fn(|k| {
             let s = ((1u64 << 21) - 1) as f64 / (hi[k] - lo[k]);
             if s.is_finite() && s > 0.0 {
@@ -1255,6 +1234,36 @@ pub(crate) fn uf_union(parent: &[AtomicU32], a: u32, b: u32) {
             return;
         }
     }
+}
+
+/// Axis-aligned bounds (`lo`, `hi`) of the points passing `keep`, in
+/// parallel; `lo > hi` (infinite) when none does.
+pub(crate) fn bounds_where(
+    points: &[Point3<f64>],
+    keep: impl Fn(&Point3<f64>) -> bool + Sync,
+) -> ([f64; 3], [f64; 3]) {
+    points
+        .par_iter()
+        .filter(|p| keep(p))
+        .fold(
+            || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+            |(mut lo, mut hi), p| {
+                for k in 0..3 {
+                    lo[k] = lo[k].min(p[k]);
+                    hi[k] = hi[k].max(p[k]);
+                }
+                (lo, hi)
+            },
+        )
+        .reduce(
+            || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+            |(a, b), (c, d)| {
+                (
+                    std::array::from_fn(|k| a[k].min(c[k])),
+                    std::array::from_fn(|k| b[k].max(d[k])),
+                )
+            },
+        )
 }
 
 #[cfg(test)]

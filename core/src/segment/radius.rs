@@ -290,7 +290,7 @@ pub fn best_radius_by_ari(
 
 /// Cluster labels for the ARI: cluster ids as they are, each noise point its
 /// own negative label.
-fn cluster_labels(labels: &[u32]) -> Vec<i64> {
+pub fn cluster_labels(labels: &[u32]) -> Vec<i64> {
     labels
         .par_iter()
         .enumerate()

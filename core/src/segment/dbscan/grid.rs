@@ -134,28 +134,7 @@ impl CellGrid {
         }
         let h = eps * (1.0 + MARGIN);
         let ok = |p: &Point3<f64>| p.iter().all(|c| c.abs() < MAX_COORDINATE);
-        let (lo, hi) = points
-            .par_iter()
-            .filter(|p| ok(p))
-            .fold(
-                || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
-                |(mut lo, mut hi), p| {
-                    for k in 0..3 {
-                        lo[k] = lo[k].min(p[k]);
-                        hi[k] = hi[k].max(p[k]);
-                    }
-                    (lo, hi)
-                },
-            )
-            .reduce(
-                || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
-                |(a, b), (c, d)| {
-                    (
-                        std::array::from_fn(|k| a[k].min(c[k])),
-                        std::array::from_fn(|k| b[k].max(d[k])),
-                    )
-                },
-            );
+        let (lo, hi) = crate::spatial::bounds_where(points, ok);
         if lo[0] <= hi[0] {
             let magnitude = (0..3).fold(0.0f64, |m, k| m.max(lo[k].abs()).max(hi[k].abs()));
             if !below(magnitude / eps, MAX_MAGNITUDE_RATIO)
