@@ -8,7 +8,7 @@
 //! ```text
 //! cargo run --release -p plantscan-core --example traits_eval -- \
 //!     [--points 150000] [--seeds 1,2,3] [--stages 0.3,0.8] [--species maize,...]
-//!     [--holes 6] [--no-auto] [--verbose]
+//!     [--holes 6] [--no-auto] [--verbose] [--geodesic-midrib]
 //! ```
 
 use std::collections::BTreeMap;
@@ -198,7 +198,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let holes: usize = get("--holes").and_then(|s| s.parse().ok()).unwrap_or(6);
     let auto = !args.iter().any(|a| a == "--no-auto");
     let verbose = args.iter().any(|a| a == "--verbose");
-    let opts = TraitsOptions::default();
+    let mut opts = TraitsOptions::default();
+    if args.iter().any(|a| a == "--geodesic-midrib") {
+        opts.midrib = plantscan_core::traits::Midrib::Geodesic;
+    }
     println!(
         "synthetic set: {} species × stages {:?} × seeds {:?}, {} points, {} holes, default noise; TraitsOptions::default()",
         species.len(),

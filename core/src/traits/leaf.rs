@@ -5,7 +5,7 @@ use nalgebra::{Point3, Vector2, Vector3};
 
 use super::graph::{geodesic, Graph};
 use super::stats::{expected_gap, fit_end, median};
-use super::TraitsOptions;
+use super::{Midrib, TraitsOptions};
 use crate::geometry::Pca;
 use crate::spatial::SpatialIndex;
 
@@ -331,12 +331,7 @@ pub(crate) fn measure_leaf(
             geo.bridges + 1
         ));
     }
-    let gmax = geo
-        .dist
-        .iter()
-        .copied()
-        .filter(|d| d.is_finite())
-        .fold(0.0, f64::max);
+    let gmax = finite_max(&geo.dist);
     if gmax.is_nan() || gmax <= 0.0 {
         out.partial = true;
         out.notes.push("degenerate leaf (no extent)".into());
@@ -344,54 +339,37 @@ pub(crate) fn measure_leaf(
         return out;
     }
 
-    // Initial midrib: per geodesic slice (up to 85 % of the largest
-    // geodesic distance: beyond, slices of broad or wavy blades break into
-    // corners), the centroid of the points in the middle of the slice
-    // across the blade.
+    // Midrib: slice centroids along the geodesic distance from the base,
+    // smoothed into a stiff curve (see `stiff_midrib`).
     let nb = ((gmax / (3.0 * h)).round() as usize).clamp(4, opts.midrib_slices);
-    let dg = gmax / nb as f64;
-    let mut bins: Vec<Vec<usize>> = vec![Vec::new(); nb];
-    for i in 0..n {
-        let d = geo.dist[i];
-        if d.is_finite() {
-            bins[((d / dg) as usize).min(nb - 1)].push(i);
-        }
-    }
-    let mut samples: Vec<Point3<f64>> = Vec::new();
-    for (b, idx) in bins.iter().enumerate() {
-        if (b as f64 + 0.5) * dg > 0.85 * gmax {
-            break;
-        }
-        if idx.len() < 3 {
-            continue;
-        }
-        let Some(pca) = Pca::fit(idx.iter().map(|&i| &pts[i])) else {
-            continue;
-        };
-        let e = pca.axes[0];
-        let xs: Vec<f64> = idx.iter().map(|&i| (pts[i] - pca.mean).dot(&e)).collect();
-        let mut x = xs.clone();
-        x.sort_unstable_by(|a, b| a.total_cmp(b));
-        let nx = x.len();
-        let m = 0.5 * (x[(nx - 1) / 2] + x[nx / 2]);
-        let half = (0.12 * (x[x.len() - 1] - x[0])).max(2.0 * h);
-        let c = centroid(
-            idx.iter()
-                .zip(&xs)
-                .filter(|(_, &xi)| (xi - m).abs() <= half)
-                .map(|(&i, _)| &pts[i]),
-        )
-        .unwrap_or(pca.mean);
-        samples.push(c);
-    }
-    smooth_polyline(&mut samples);
-    let Some(mut mid) = Polyline::new(samples) else {
+    let raw = Polyline::new(slice_samples(pts, &geo.dist, nb, h));
+    let Some(raw) = raw else {
         out.partial = true;
         out.notes
             .push("too few midrib samples: straight stipule–apex length".into());
         straight_fallback(pts, base, &mut out);
         return out;
     };
+    let mut mid = match opts.midrib {
+        Midrib::Geodesic => raw,
+        Midrib::Stiff => stiff_midrib(pts, &raw, h).unwrap_or(raw),
+    };
+    // Where the distance from the base grows along the whole midrib (no
+    // curl back toward the base) and the midrib turns little,
+    // straight-line distance slices the blade as well as geodesic distance
+    // and, unlike it, is not bent round holes: redraw the midrib with it.
+    if opts.midrib == Midrib::Stiff && shell_safe(&mid) {
+        if let Some(c) = centroid(sources.iter().map(|&i| &pts[i])) {
+            let ed: Vec<f64> = pts.iter().map(|p| (p - c).norm()).collect();
+            let emax = finite_max(&ed);
+            let nbe = ((emax / (3.0 * h)).round() as usize).clamp(4, opts.midrib_slices);
+            if let Some(e) = Polyline::new(slice_samples(pts, &ed, nbe, h))
+                .and_then(|raw_e| stiff_midrib(pts, &raw_e, h))
+            {
+                mid = e;
+            }
+        }
+    }
     // Refinement: cross-sections perpendicular to the current midrib; the
     // new midrib runs through their arc-length midpoints (on the midrib of
     // a symmetric blade whatever its fold, cup, waves or twist).
@@ -594,6 +572,195 @@ pub(crate) fn measure_leaf(
     out.holes = holes;
     out.partial = holes > 0 || out.coverage.is_none_or(|c| c < opts.partial_coverage);
     out
+}
+
+/// Largest finite value (NaN for none).
+fn finite_max(v: &[f64]) -> f64 {
+    v.iter()
+        .copied()
+        .filter(|d| d.is_finite())
+        .fold(f64::NAN, f64::max)
+}
+
+/// Midrib samples: the leaf points are sliced by `dist` (distance from the
+/// base) into `nb` slices; per slice up to 85 % of the largest distance
+/// (beyond, slices of broad or wavy blades break into corners), the
+/// centroid of the points in the middle of the slice across the blade;
+/// lightly smoothed.
+fn slice_samples(pts: &[Point3<f64>], dist: &[f64], nb: usize, h: f64) -> Vec<Point3<f64>> {
+    let dmax = finite_max(dist);
+    let mut samples: Vec<Point3<f64>> = Vec::new();
+    if dmax.is_nan() || dmax <= 0.0 {
+        return samples;
+    }
+    let dg = dmax / nb as f64;
+    let mut bins: Vec<Vec<usize>> = vec![Vec::new(); nb];
+    for (i, &d) in dist.iter().enumerate() {
+        if d.is_finite() {
+            bins[((d / dg) as usize).min(nb - 1)].push(i);
+        }
+    }
+    for (b, idx) in bins.iter().enumerate() {
+        if (b as f64 + 0.5) * dg > 0.85 * dmax {
+            break;
+        }
+        if idx.len() < 3 {
+            continue;
+        }
+        let Some(pca) = Pca::fit(idx.iter().map(|&i| &pts[i])) else {
+            continue;
+        };
+        let e = pca.axes[0];
+        let xs: Vec<f64> = idx.iter().map(|&i| (pts[i] - pca.mean).dot(&e)).collect();
+        let mut x = xs.clone();
+        x.sort_unstable_by(|a, b| a.total_cmp(b));
+        let nx = x.len();
+        let m = 0.5 * (x[(nx - 1) / 2] + x[nx / 2]);
+        let half = (0.12 * (x[nx - 1] - x[0])).max(2.0 * h);
+        let c = centroid(
+            idx.iter()
+                .zip(&xs)
+                .filter(|(_, &xi)| (xi - m).abs() <= half)
+                .map(|(&i, _)| &pts[i]),
+        )
+        .unwrap_or(pca.mean);
+        samples.push(c);
+    }
+    smooth_polyline(&mut samples);
+    samples
+}
+
+/// Largest midrib turn for which straight-line distance slices a leaf.
+const SHELL_MAX_TURN_DEG: f64 = 45.0;
+
+/// True when the straight-line distance from the midrib's start grows
+/// along all of it and the midrib turns by less than
+/// [`SHELL_MAX_TURN_DEG`].
+fn shell_safe(mid: &Polyline) -> bool {
+    let len = mid.length();
+    let n = 32;
+    let p0 = mid.point_at(0.0);
+    let mut last = 0.0;
+    for j in 1..=n {
+        let d = (mid.point_at(len * j as f64 / n as f64) - p0).norm();
+        if d <= last {
+            return false;
+        }
+        last = d;
+    }
+    let a = mid.point_at(0.15 * len) - p0;
+    let b = mid.point_at(len) - mid.point_at(0.85 * len);
+    a.norm() > 0.0
+        && b.norm() > 0.0
+        && a.normalize().dot(&b.normalize()) > SHELL_MAX_TURN_DEG.to_radians().cos()
+}
+
+/// The stiff midrib: a least-squares cubic B-spline through the slice
+/// samples, with knots about two leaf widths apart, so the midrib cannot
+/// bend within a width. Slice centroids of a blade with holes, cups or
+/// waves wander across it by a fraction of its width; a curve through them
+/// measured 3× the length error of the thesis's straight bands. The blade
+/// width is taken as a high quantile of the points' distance to the
+/// samples' polyline. (A principal curve iterated on the points instead —
+/// Hastie & Stuetzle — was measured unstable on broad blades: the
+/// projection of the blade's edges amplifies any wiggle into an S.)
+fn stiff_midrib(pts: &[Point3<f64>], raw: &Polyline, h: f64) -> Option<Polyline> {
+    let len = raw.length();
+    if len.is_nan() || len <= 4.0 * h {
+        return None;
+    }
+    let s = project_all(raw, pts);
+    let mut dist: Vec<f64> = pts
+        .iter()
+        .zip(&s)
+        .filter(|(_, &si)| (0.0..=len).contains(&si))
+        .map(|(p, &si)| (p - raw.point_at(si)).norm())
+        .collect();
+    if dist.len() < 16 {
+        return None;
+    }
+    dist.sort_unstable_by(|a, b| a.total_cmp(b));
+    let half_w = dist[dist.len() * 9 / 10].max(2.0 * h);
+    let k = ((len / (4.0 * half_w)).ceil() as usize).clamp(1, 12);
+    let nres = 64;
+    let sres: Vec<f64> = (0..=nres).map(|j| len * j as f64 / nres as f64).collect();
+    let res: Vec<Point3<f64>> = sres.iter().map(|&t| raw.point_at(t)).collect();
+    Polyline::new(fit_spline(&res, &sres, len, k)?).filter(|p| p.segments() >= 2)
+}
+
+/// Least-squares uniform cubic B-spline through `(s_i, p_i)` for
+/// `s_i ∈ [0, len]` with `k` intervals, lightly regularised by the second
+/// differences of the control points; returns the curve sampled at
+/// `8k + 1` points.
+fn fit_spline(pts: &[Point3<f64>], s: &[f64], len: f64, k: usize) -> Option<Vec<Point3<f64>>> {
+    use nalgebra::{DMatrix, DVector};
+    let m = k + 3;
+    let basis = |u: f64| -> (usize, [f64; 4]) {
+        let u = u.clamp(0.0, k as f64 - 1e-9);
+        let i = u.floor() as usize;
+        let t = u - i as f64;
+        let t2 = t * t;
+        let t3 = t2 * t;
+        (
+            i,
+            [
+                (1.0 - t).powi(3) / 6.0,
+                (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0,
+                (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0,
+                t3 / 6.0,
+            ],
+        )
+    };
+    let mut a = DMatrix::<f64>::zeros(m, m);
+    let mut rhs = [
+        DVector::<f64>::zeros(m),
+        DVector::zeros(m),
+        DVector::zeros(m),
+    ];
+    let mut used = 0usize;
+    for (p, &si) in pts.iter().zip(s) {
+        if !(0.0..=len).contains(&si) {
+            continue;
+        }
+        used += 1;
+        let (i, b) = basis(si / len * k as f64);
+        for r in 0..4 {
+            for c in 0..4 {
+                a[(i + r, i + c)] += b[r] * b[c];
+            }
+            for (d, rh) in rhs.iter_mut().enumerate() {
+                rh[i + r] += b[r] * p.coords[d];
+            }
+        }
+    }
+    if used < m + 1 {
+        return None;
+    }
+    // Second-difference penalty, small against the data term.
+    let lambda = 1e-3 * used as f64 / m as f64;
+    for j in 0..m - 2 {
+        let w = [1.0, -2.0, 1.0];
+        for r in 0..3 {
+            for c in 0..3 {
+                a[(j + r, j + c)] += lambda * w[r] * w[c];
+            }
+        }
+    }
+    let chol = a.cholesky()?;
+    let ctrl: Vec<DVector<f64>> = rhs.iter().map(|r| chol.solve(r)).collect();
+    let n = 8 * k;
+    Some(
+        (0..=n)
+            .map(|j| {
+                let (i, b) = basis(j as f64 / n as f64 * k as f64);
+                let mut q = [0.0; 3];
+                for (d, c) in ctrl.iter().enumerate() {
+                    q[d] = (0..4).map(|r| b[r] * c[i + r]).sum();
+                }
+                Point3::new(q[0], q[1], q[2])
+            })
+            .collect(),
+    )
 }
 
 /// Straight-line estimates for tiny or degenerate leaves: stipule = the

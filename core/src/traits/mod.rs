@@ -115,6 +115,21 @@ pub struct TraitsOptions {
     /// Place leaf ends and section edges beyond the last sampled points
     /// (sampling-gap and noise correction). Default true.
     pub end_correction: bool,
+    /// How the default midrib is drawn. Default [`Midrib::Stiff`].
+    pub midrib: Midrib,
+}
+
+/// Midrib of the default leaf method (`docs/traits.md`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Midrib {
+    /// Slice centroids along the distance from the leaf base (geodesic;
+    /// straight-line where that is safe), fitted by a stiff cubic spline
+    /// with knots about two leaf widths apart.
+    Stiff,
+    /// The geodesic slice centroids as they are (the previous default:
+    /// wanders round holes).
+    Geodesic,
 }
 
 impl Default for TraitsOptions {
@@ -127,6 +142,7 @@ impl Default for TraitsOptions {
             min_leaf_points: 30,
             partial_coverage: 0.9,
             end_correction: true,
+            midrib: Midrib::Stiff,
         }
     }
 }
