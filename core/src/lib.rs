@@ -15,6 +15,7 @@ pub mod geometry;
 pub mod io;
 pub mod metrics;
 pub mod pipeline;
+pub mod report;
 pub mod segment;
 pub mod spatial;
 pub mod synth;

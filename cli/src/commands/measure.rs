@@ -6,12 +6,10 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use nalgebra::Vector3;
 use plantscan_core::io;
-use plantscan_core::pipeline::PipelineResult;
-use plantscan_core::segment::{ORGAN_LEAF, ORGAN_STEM};
-use plantscan_core::traits::{self, PlantTraits, TraitsInput, TraitsOptions};
-use plantscan_core::{Error, PointCloud};
+use plantscan_core::report;
+use plantscan_core::traits::PlantTraits;
+use plantscan_core::Error;
 
 use super::segment::{self, MethodName};
 use crate::progress::Stage;
@@ -92,140 +90,12 @@ pub struct Args {
 pub fn scale(a: &Args) -> Result<Option<f64>, Error> {
     match (a.scale, a.units) {
         (Some(_), Some(_)) => Err(Error::option("scale", "give --scale or --units, not both")),
-        (Some(s), None) if !(s.is_finite() && s > 0.0) => Err(Error::option(
-            "scale",
-            format!("cm per model unit must be finite and > 0, got {s}"),
-        )),
-        (Some(s), None) => Ok(Some(s)),
+        (s, None) => report::check_scale(s),
         (None, u) => Ok(u.map(Units::cm_per_unit)),
     }
 }
 
-/// Measures the traits of a segmented cloud: the finite stem and leaf
-/// points of `cloud` with their labels from `r` (leaf ids unchanged), the
-/// pipeline's up axis (`+z` if it has none), its leaf hints and the
-/// cleaner's ground plane.
-pub fn measure_segmented(
-    cloud: &PointCloud,
-    r: &PipelineResult,
-    scale_cm_per_unit: Option<f64>,
-) -> Result<PlantTraits, Error> {
-    let seg = &r.segmentation;
-    let (mut pos, mut organ, mut leaf) = (Vec::new(), Vec::new(), Vec::new());
-    for (i, p) in cloud.positions.iter().enumerate() {
-        let o = seg.organ[i];
-        let finite = p.iter().all(|c| c.is_finite());
-        if finite && (o == ORGAN_STEM || o == ORGAN_LEAF) {
-            pos.push(*p);
-            organ.push(o);
-            leaf.push(seg.leaf[i]);
-        }
-    }
-    let mut input = TraitsInput::new(&pos, &organ, &leaf, r.up.unwrap_or_else(Vector3::z));
-    input.leaf_info = Some(&seg.leaves);
-    input.ground = r.clean_report.as_ref().and_then(|c| c.ground);
-    input.scale_cm_per_unit = scale_cm_per_unit;
-    let mut t = traits::measure(&input, &TraitsOptions::default())?;
-    if r.up.is_none() {
-        t.method
-            .notes
-            .push("no up axis from the pipeline: +z assumed".into());
-    }
-    Ok(t)
-}
-
-fn num(v: Option<f64>) -> String {
-    v.map(|x| format!("{x}")).unwrap_or_default()
-}
-
-/// Unit suffix of the CSV column names: `cm` or `units`.
-fn unit_suffix(t: &PlantTraits) -> &'static str {
-    if t.scale_cm_per_unit.is_some() {
-        "cm"
-    } else {
-        "units"
-    }
-}
-
-/// `traits.csv`: a header, one `plant` row, then one `leaf` row per leaf
-/// (columns in `docs/traits.md`; empty cells = not measured / not
-/// applicable).
-pub fn traits_csv(t: &PlantTraits) -> String {
-    let u = unit_suffix(t);
-    let cols: Vec<String> = [
-        "kind".to_string(),
-        "id".into(),
-        "points".into(),
-        format!("length_{u}"),
-        format!("width_{u}"),
-        format!("width_chord_{u}"),
-        format!("length_thesis_{u}"),
-        format!("width_thesis_{u}"),
-        format!("area_{u}2"),
-        format!("widest_at_{u}"),
-        "inclination_deg".into(),
-        "azimuth_deg".into(),
-        "elevation_deg".into(),
-        "midrib_turn_deg".into(),
-        format!("attachment_height_{u}"),
-        "coverage".into(),
-        "holes".into(),
-        "partial".into(),
-        format!("stem_height_{u}"),
-        format!("stem_height_straight_{u}"),
-        format!("stem_length_{u}"),
-        format!("plant_height_{u}"),
-        format!("top_above_ground_{u}"),
-        "leaf_count".into(),
-        "partial_leaves".into(),
-    ]
-    .into();
-    let mut s = cols.join(",");
-    s.push('\n');
-    let p = &t.plant;
-    let plant_tail = [
-        num(p.stem_height),
-        num(p.stem_height_straight),
-        num(p.stem_length),
-        num(p.plant_height),
-        num(p.top_above_ground),
-        p.leaf_count.to_string(),
-        p.partial_leaves.to_string(),
-    ];
-    let mut row: Vec<String> = vec![
-        "plant".into(),
-        String::new(),
-        (p.stem_points + p.leaf_points).to_string(),
-    ];
-    row.extend(std::iter::repeat_n(String::new(), 15));
-    row.extend(plant_tail);
-    let _ = writeln!(s, "{}", row.join(","));
-    for l in &t.leaves {
-        let mut row = vec![
-            "leaf".to_string(),
-            l.id.to_string(),
-            l.points.to_string(),
-            num(l.length),
-            num(l.width),
-            num(l.width_chord),
-            num(l.length_thesis),
-            num(l.width_thesis),
-            num(l.area),
-            num(l.widest_at),
-            num(l.inclination_deg),
-            num(l.azimuth_deg),
-            num(l.elevation_deg),
-            num(l.midrib_turn_deg),
-            num(l.attachment_height),
-            num(l.coverage),
-            l.holes.to_string(),
-            l.partial.to_string(),
-        ];
-        row.extend(std::iter::repeat_n(String::new(), 7));
-        let _ = writeln!(s, "{}", row.join(","));
-    }
-    s
-}
+pub use plantscan_core::report::{measure_segmented, traits_csv};
 
 fn cell(v: Option<f64>) -> String {
     v.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into())
@@ -263,9 +133,23 @@ pub fn trait_table(t: &PlantTraits) -> String {
     s.trim_end().to_string()
 }
 
-/// Runs the command.
-pub fn run(a: Args, g: Global) -> Result<()> {
-    let scale = scale(&a)?;
+/// What [`measure_into`] produced.
+pub struct Measured {
+    /// The traits (as in `traits.json`).
+    pub traits: PlantTraits,
+    /// `traits.json` as written.
+    pub json: String,
+    /// Segmentation method used.
+    pub method: String,
+    /// Seconds spent in the pipeline (cleaning and segmentation).
+    pub pipeline_s: f64,
+}
+
+/// Reads `a.cloud`, measures it and writes the four outputs into `a.out`
+/// (what `plantscan measure` does before printing; `plantscan batch` calls
+/// it once per input).
+pub fn measure_into(a: &Args, g: Global) -> Result<Measured> {
+    let scale = scale(a)?;
     let sa = segment::Args {
         cloud: a.cloud.clone(),
         out: a.out.clone(),
@@ -304,19 +188,30 @@ pub fn run(a: Args, g: Global) -> Result<()> {
     })?;
     let csv = traits_csv(&t);
     io::write_atomic(&tc, &protect, |w| w.write_all(csv.as_bytes()))?;
+    Ok(Measured {
+        traits: t,
+        json: text,
+        method: s.result.segmentation.method.clone(),
+        pipeline_s: s.pipeline_s,
+    })
+}
 
+/// Runs the command.
+pub fn run(a: Args, g: Global) -> Result<()> {
+    let m = measure_into(&a, g)?;
+    let t = &m.traits;
     if g.json {
-        return super::print_text(&text);
+        return super::print_text(&m.json);
     }
     if !g.quiet {
         println!(
             "{}: {} ({}, {:.2} s)",
             a.cloud.display(),
-            s.result.segmentation.method,
+            m.method,
             t.units,
-            s.pipeline_s + t.method.timings.get("total").copied().unwrap_or(0.0)
+            m.pipeline_s + t.method.timings.get("total").copied().unwrap_or(0.0)
         );
-        super::print_text(&trait_table(&t))?;
+        super::print_text(&trait_table(t))?;
         println!("  → {}", out_list(&a.out).join(", "));
     }
     Ok(())

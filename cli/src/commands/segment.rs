@@ -4,20 +4,15 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use nalgebra::Vector3;
-use plantscan_core::clean::CleanOptions;
 use plantscan_core::cloud::{ColorDepth, PointCloud, PropertyValues};
 use plantscan_core::io::{
     self, NonFinitePolicy, PlyEncoding, ReadOptions, ReadReport, WriteOptions,
 };
-use plantscan_core::pipeline::{self, Method, PipelineResult, SegmentPipelineOptions};
-use plantscan_core::segment::auto::AutoOptions;
-use plantscan_core::segment::dbscan::DbscanOptions;
-use plantscan_core::segment::euclidean::EuclideanOptions;
-use plantscan_core::segment::kmeans::KmeansOptions;
+use plantscan_core::pipeline::{self, PipelineResult, SegmentPipelineOptions};
+use plantscan_core::report;
 use plantscan_core::segment::{organ_leaf_color, Segmentation};
 use plantscan_core::Error;
-use serde_json::{json, Value};
+use serde_json::json;
 
 use crate::progress::Stage;
 use crate::Global;
@@ -82,67 +77,16 @@ pub struct Args {
 /// The pipeline options the arguments describe; options that do not apply
 /// to the chosen method are usage errors.
 pub fn options(a: &Args) -> Result<SegmentPipelineOptions, Error> {
-    let only = |name: &'static str, given: bool, methods: &str| {
-        if given {
-            Err(Error::option(
-                name,
-                format!(
-                    "applies only to --method {methods}, not to --method {}",
-                    method_str(a.method)
-                ),
-            ))
-        } else {
-            Ok(())
-        }
-    };
-    let method = match a.method {
-        MethodName::Auto | MethodName::Kmeans => {
-            only("radius", a.radius.is_some(), "euclidean or dbscan")?;
-            only("min-points", a.min_points.is_some(), "euclidean or dbscan")?;
-            if a.method == MethodName::Auto {
-                Method::Auto(AutoOptions::default())
-            } else {
-                Method::Kmeans(KmeansOptions::default())
-            }
-        }
-        MethodName::Euclidean => {
-            let d = EuclideanOptions::default();
-            Method::Euclidean(EuclideanOptions {
-                radius: a.radius,
-                min_points: a.min_points.unwrap_or(d.min_points),
-                ..d
-            })
-        }
-        MethodName::Dbscan => {
-            let d = DbscanOptions::default();
-            Method::Dbscan(DbscanOptions {
-                eps: a.radius,
-                min_pts: a.min_points.unwrap_or(d.min_pts),
-                ..d
-            })
-        }
-    };
-    let opts = SegmentPipelineOptions {
-        clean: (!a.no_clean).then(CleanOptions::default),
-        method,
-        up: a.up.map(|u| Vector3::new(u[0], u[1], u[2])),
-    };
-    opts.validate().map_err(|e| match e {
-        // Name the options as the user spells them.
-        Error::InvalidOption { name, message } => Error::InvalidOption {
-            name: match name {
-                "radius" | "eps" => "radius",
-                "min_points" | "min_pts" => "min-points",
-                n => n,
-            },
-            message,
-        },
-        e => e,
-    })?;
-    Ok(opts)
+    report::pipeline_options(
+        method_str(a.method),
+        a.radius,
+        a.min_points,
+        a.up,
+        !a.no_clean,
+    )
 }
 
-fn method_str(m: MethodName) -> &'static str {
+pub fn method_str(m: MethodName) -> &'static str {
     match m {
         MethodName::Auto => "auto",
         MethodName::Euclidean => "euclidean",
@@ -255,75 +199,6 @@ pub fn labelled_cloud(input: &PointCloud, seg: &Segmentation) -> PointCloud {
     out
 }
 
-fn xyz(v: &Vector3<f64>) -> [f64; 3] {
-    [v.x, v.y, v.z]
-}
-
-/// The `segmentation.json` document (fields documented in
-/// `docs/segment-output.md`).
-pub fn report_json(
-    input: &Path,
-    read: &ReadReport,
-    opts: &SegmentPipelineOptions,
-    r: &PipelineResult,
-    outputs: (&Path, &Path),
-    seconds: Value,
-) -> Value {
-    let s = &r.segmentation;
-    let c = &r.counts;
-    let clean = r.clean_report.as_ref().map(|cr| {
-        json!({
-            "input_points": cr.input_points,
-            "output_points": cr.output_points,
-            "ground_found": cr.ground.is_some(),
-            "up": xyz(&cr.up),
-            "up_source": cr.up_source,
-            "up_confidence": cr.up_confidence,
-            "spacing_median": cr.spacing.median,
-            "plant_spacing_median": cr.plant_spacing.median,
-            "steps": cr.steps.iter().map(|st| json!({
-                "name": st.name,
-                "input": st.input,
-                "removed": st.removed,
-                "skipped": st.skipped,
-                "parameters": st.parameters,
-                "notes": st.notes,
-            })).collect::<Vec<_>>(),
-            "notes": cr.notes,
-        })
-    });
-    json!({
-        "plantscan_version": env!("CARGO_PKG_VERSION"),
-        "input": input,
-        "input_format": read.format.to_string(),
-        "outputs": {"cloud": outputs.0, "report": outputs.1},
-        "method": s.method,
-        "options": opts,
-        "parameters": s.parameters,
-        "points": {
-            "input": c.input,
-            "non_finite": c.non_finite,
-            "after_cleaning": c.segmented,
-            "removed_by_cleaning": c.removed_by_cleaning,
-            "stem": c.stem,
-            "leaf": c.leaf,
-            "noise": c.noise,
-            "organ_0": c.input - c.stem - c.leaf,
-        },
-        "up": {
-            "axis": r.up.as_ref().map(xyz),
-            "source": r.up_origin,
-        },
-        "leaf_count": s.leaf_count(),
-        "leaves": s.leaves,
-        "clean": clean,
-        "seconds": seconds,
-        "method_seconds": s.timings,
-        "notes": s.notes,
-        "read_warnings": read.warnings,
-    })
-}
-
 /// The input cloud (every row, non-finite ones kept in place), what the
 /// reader reported, and the pipeline's result, with stage timings.
 pub struct Segmented {
@@ -402,7 +277,14 @@ pub fn write_segment_outputs(
         "pipeline": s.pipeline_s,
         "write_cloud": write_ply_s,
     });
-    let doc = report_json(input, &s.read, opts, r, (&ply, &report), seconds);
+    let doc = report::segmentation_json(
+        Some(input),
+        Some(&s.read),
+        opts,
+        r,
+        Some((&ply, &report)),
+        seconds,
+    );
     let text = serde_json::to_string_pretty(&doc)?;
     io::write_atomic(&report, &wopts.protect, |w| {
         w.write_all(text.as_bytes())?;
