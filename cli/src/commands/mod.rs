@@ -1,5 +1,6 @@
 //! One module per subcommand, plus the helpers they share.
 
+pub mod batch;
 pub mod clean;
 pub mod demo;
 pub mod info;
