@@ -80,7 +80,10 @@ pub fn pipeline_options(
         other => {
             return Err(Error::option(
                 "method",
-                format!("unknown method `{other}`; expected one of {}", METHODS.join(", ")),
+                format!(
+                    "unknown method `{other}`; expected one of {}",
+                    METHODS.join(", ")
+                ),
             ))
         }
     };
@@ -344,13 +347,28 @@ mod tests {
     #[test]
     fn options_named_as_spelled() {
         let e = pipeline_options("auto", Some(0.1), None, None, true).unwrap_err();
-        assert!(matches!(e, Error::InvalidOption { name: "radius", .. }), "{e}");
+        assert!(
+            matches!(e, Error::InvalidOption { name: "radius", .. }),
+            "{e}"
+        );
         let e = pipeline_options("dbscan", Some(-1.0), None, None, true).unwrap_err();
-        assert!(matches!(e, Error::InvalidOption { name: "radius", .. }), "{e}");
+        assert!(
+            matches!(e, Error::InvalidOption { name: "radius", .. }),
+            "{e}"
+        );
         let e = pipeline_options("nope", None, None, None, true).unwrap_err();
-        assert!(matches!(e, Error::InvalidOption { name: "method", .. }), "{e}");
-        let o = pipeline_options("euclidean", Some(0.5), Some(7), Some([0.0, 1.0, 0.0]), false)
-            .unwrap();
+        assert!(
+            matches!(e, Error::InvalidOption { name: "method", .. }),
+            "{e}"
+        );
+        let o = pipeline_options(
+            "euclidean",
+            Some(0.5),
+            Some(7),
+            Some([0.0, 1.0, 0.0]),
+            false,
+        )
+        .unwrap();
         assert!(o.clean.is_none());
         assert_eq!(
             o.method,
