@@ -41,4 +41,6 @@ cargo build --manifest-path fuzz/Cargo.toml --locked 2>/dev/null || cargo build 
 say "demo runs"
 cargo run --release --locked -q -p plantscan -- demo --quiet >/dev/null
 
+bash scripts/test-python.sh
+
 say "all tests passed"
