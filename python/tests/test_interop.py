@@ -25,15 +25,9 @@ def test_pymeshlab_round_trip():
 
 
 def test_missing_library_message(monkeypatch):
-    import builtins
+    import sys
 
-    real = builtins.__import__
-
-    def fake(name, *a, **k):
-        if name == "open3d":
-            raise ImportError("no open3d")
-        return real(name, *a, **k)
-
-    monkeypatch.setattr(builtins, "__import__", fake)
+    # A None entry makes `import open3d` raise ImportError, installed or not.
+    monkeypatch.setitem(sys.modules, "open3d", None)
     with pytest.raises(ImportError, match="pip install open3d"):
         interop.to_open3d(plantscan.Cloud(points=np.zeros((3, 3))))
