@@ -1,0 +1,517 @@
+// plantscan MeshLab filters. The layer is copied into flat arrays, the Rust
+// core does the work (meshlab-plugin/src/lib.rs), the plain result is
+// written back. Errors (and Rust panics, which the Rust side catches) come
+// back as rust::Error and leave as MLException, which MeshLab shows and
+// pymeshlab raises as a Python exception: nothing unwinds across the bridge
+// and no error aborts the host.
+#include "filter_plantscan.h"
+
+#include <cmath>
+#include <new>
+#include <vector>
+
+#include <QStringList>
+
+#include "rust/cxx.h"
+#include "plantscan-meshlab/src/lib.rs.h"
+
+#if PLANTSCAN_ML_API >= 2022
+#include <Eigen/Core>
+#endif
+
+namespace {
+
+QString u8(const std::string& s) { return QString::fromUtf8(s.data(), int(s.size())); }
+QString u8(const rust::String& s) { return QString::fromUtf8(s.data(), int(s.size())); }
+
+void progress(vcg::CallBackPos* cb, int pos, const char* what)
+{
+	if (cb != nullptr)
+		cb(pos, what);
+}
+
+// The live vertices of a layer as flat arrays, with the vertex of each point.
+struct FlatLayer
+{
+	std::vector<double> positions;
+	std::vector<float> colors;
+	std::vector<double> normals;
+	std::vector<CMeshO::VertexPointer> verts;
+};
+
+FlatLayer flatten(MeshModel& m)
+{
+	const bool hasColor = m.hasDataMask(MeshModel::MM_VERTCOLOR);
+	const bool hasNormal = m.hasDataMask(MeshModel::MM_VERTNORMAL);
+	FlatLayer f;
+	const size_t n = size_t(m.cm.vn);
+	f.positions.reserve(3 * n);
+	f.verts.reserve(n);
+	if (hasColor)
+		f.colors.reserve(3 * n);
+	if (hasNormal)
+		f.normals.reserve(3 * n);
+	for (auto& v : m.cm.vert) {
+		if (v.IsD())
+			continue;
+		f.verts.push_back(&v);
+		for (int k = 0; k < 3; ++k)
+			f.positions.push_back(double(v.P()[k]));
+		if (hasColor)
+			for (int k = 0; k < 3; ++k)
+				f.colors.push_back(float(v.C()[k]) / 255.0f);
+		if (hasNormal)
+			for (int k = 0; k < 3; ++k)
+				f.normals.push_back(double(v.N()[k]));
+	}
+	if (f.verts.empty())
+		throw MLException(
+			"plantscan: layer \"" + m.label() +
+			"\" has no vertices (an empty mesh or point cloud); load a plant point cloud first");
+	return f;
+}
+
+template <class T>
+rust::Slice<const T> slice(const std::vector<T>& v)
+{
+	return rust::Slice<const T>(v.data(), v.size());
+}
+
+// A per-vertex Scalarm attribute called `name`, replacing one of another type.
+CMeshO::PerVertexAttributeHandle<Scalarm> scalarAttribute(CMeshO& cm, const char* name)
+{
+	auto h = vcg::tri::Allocator<CMeshO>::FindPerVertexAttribute<Scalarm>(cm, name);
+	if (vcg::tri::Allocator<CMeshO>::IsValidHandle(cm, h))
+		return h;
+	vcg::tri::Allocator<CMeshO>::DeletePerVertexAttribute(cm, name);
+	return vcg::tri::Allocator<CMeshO>::AddPerVertexAttribute<Scalarm>(cm, name);
+}
+
+const QStringList METHODS = {"auto", "euclidean", "dbscan", "kmeans"};
+
+void addUp(RichParameterList& par)
+{
+	const char* axes[3] = {"up_x", "up_y", "up_z"};
+	const char* names[3] = {"Up X", "Up Y", "Up Z"};
+	for (int k = 0; k < 3; ++k)
+		par.addParam(RichFloat(
+			axes[k],
+			0,
+			names[k],
+			"Known up direction of the plant (x, y, z; any length). Leave all three 0 to "
+			"take it from the ground plane, else to estimate it from the plant's shape."));
+}
+
+void addSegmentParams(RichParameterList& par)
+{
+	par.addParam(RichEnum(
+		"method",
+		0,
+		METHODS,
+		"Method",
+		"auto: stem and leaves where leaves branch off (default, no parameters); euclidean: "
+		"the seed thesis's region growing with radius r_th; dbscan: DBSCAN baseline (eps, "
+		"min_pts); kmeans: k-means baseline, k by silhouette."));
+	par.addParam(RichFloat(
+		"radius",
+		0,
+		"Radius",
+		"euclidean: adjacency radius r_th; dbscan: eps. Model units; 0 = chosen from the "
+		"cloud (the value used is returned as `radius` and logged). Must stay 0 for auto "
+		"and kmeans."));
+	par.addParam(RichInt(
+		"min_points",
+		0,
+		"Min points",
+		"euclidean: smallest cluster kept; dbscan: min_pts. 0 = the default (10). Must stay "
+		"0 for auto and kmeans."));
+	par.addParam(RichBool(
+		"clean",
+		true,
+		"Clean first",
+		"Remove ground, pot and outliers before segmenting (as `plantscan segment`); "
+		"removed points get organ 0. Off: segment the cloud as it is."));
+	addUp(par);
+}
+
+plantscan_ml::SegmentParams segmentParams(const RichParameterList& par)
+{
+	plantscan_ml::SegmentParams p;
+	p.method = uint8_t(par.getEnum("method"));
+	p.radius = double(par.getFloat("radius"));
+	const int mp = par.getInt("min_points");
+	if (mp < 0)
+		throw MLException("plantscan: min_points must be >= 0 (0 = default)");
+	p.min_points = uint32_t(mp);
+	p.clean = par.getBool("clean");
+	p.up_x = double(par.getFloat("up_x"));
+	p.up_y = double(par.getFloat("up_y"));
+	p.up_z = double(par.getFloat("up_z"));
+	return p;
+}
+
+#if PLANTSCAN_ML_API >= 2022
+template <class V>
+QVariant vector(const V& v)
+{
+	Eigen::VectorXd e(Eigen::Index(v.size()));
+	for (size_t i = 0; i < v.size(); ++i)
+		e[Eigen::Index(i)] = double(v[i]);
+	return QVariant::fromValue(e);
+}
+#endif
+
+}  // namespace
+
+FilterPlantscanPlugin::FilterPlantscanPlugin()
+{
+	typeList = {FP_PLANT_CLEAN, FP_PLANT_SEGMENT, FP_PLANT_TRAITS};
+	for (psml::Id t : types())
+		actionList.push_back(new QAction(filterName(t), this));
+}
+
+QString FilterPlantscanPlugin::pluginName() const
+{
+	return "FilterPlantscan";
+}
+
+QString FilterPlantscanPlugin::filterName(psml::Id f) const
+{
+	switch (f) {
+	case FP_PLANT_CLEAN: return "Plant: clean point cloud";
+	case FP_PLANT_SEGMENT: return "Plant: segment stem and leaves";
+	case FP_PLANT_TRAITS: return "Plant: measure traits";
+	default: return QString();
+	}
+}
+
+QString FilterPlantscanPlugin::pythonFilterName(psml::Id f) const
+{
+	switch (f) {
+	case FP_PLANT_CLEAN: return "compute_plant_cleaning";
+	case FP_PLANT_SEGMENT: return "compute_plant_segmentation";
+	case FP_PLANT_TRAITS: return "compute_plant_traits";
+	default: return QString();
+	}
+}
+
+QString FilterPlantscanPlugin::filterInfo(psml::Id f) const
+{
+	switch (f) {
+	case FP_PLANT_CLEAN:
+		return "plantscan: removes ground/pot (RANSAC plane), soil-coloured points near it, "
+			   "statistical and radius outliers and everything not connected to the plant, with "
+			   "optional voxel down-sampling. The plant is added as a new layer; the input layer "
+			   "is left unchanged. Each step's removals are logged.";
+	case FP_PLANT_SEGMENT:
+		return "plantscan: labels every vertex stem, leaf or unlabelled (ground, outliers, "
+			   "non-finite). Writes per-vertex custom attributes <i>organ</i> (0 unlabelled, 1 "
+			   "stem, 2 leaf) and <i>leaf</i> (leaf id 1..n, 0 off leaves), sets vertex quality to "
+			   "the leaf id and colours vertices by leaf (stem brown, unlabelled grey). Returns "
+			   "radius (euclidean/dbscan; NaN otherwise), leaf_count, stem_points, leaf_points, "
+			   "unlabelled_points.";
+	case FP_PLANT_TRAITS:
+		return "plantscan: segments the plant (same parameters as <i>Plant: segment stem and "
+			   "leaves</i>) and measures it as <tt>plantscan measure</tt> does: stem height, "
+			   "plant height, leaf count and per-leaf length, width and area. Logs the trait "
+			   "table; returns leaf_count, stem_height, plant_height (NaN = not measured) and "
+			   "the vectors leaf_ids, leaf_length, leaf_width, leaf_area. Lengths in cm when "
+			   "scale (cm per model unit) is given, else in model units. The layer is not "
+			   "changed.";
+	default: return QString();
+	}
+}
+
+int FilterPlantscanPlugin::getPreConditions(psml::Action*) const
+{
+	return MeshModel::MM_NONE;
+}
+
+int FilterPlantscanPlugin::postCondition(psml::Action* a) const
+{
+	switch (ID(a)) {
+	case FP_PLANT_SEGMENT: return MeshModel::MM_VERTCOLOR | MeshModel::MM_VERTQUALITY;
+	default: return MeshModel::MM_NONE;  // clean adds a layer; traits only measures
+	}
+}
+
+psml::Arity FilterPlantscanPlugin::filterArity(psml::Action*) const
+{
+	return psml::Base::SINGLE_MESH;
+}
+
+void FilterPlantscanPlugin::say(const std::string& s)
+{
+	psml::log(*this, s);
+}
+
+void FilterPlantscanPlugin::addParameters(psml::Id id, const MeshModel&, RichParameterList& par)
+	const
+{
+	switch (id) {
+	case FP_PLANT_CLEAN:
+		par.addParam(RichFloat(
+			"voxel_size",
+			0,
+			"Voxel size",
+			"Down-sample first to one point per voxel of this edge length (model units). 0 = "
+			"keep every point."));
+		par.addParam(RichBool(
+			"ground",
+			true,
+			"Remove ground",
+			"Find the ground or pot plane (RANSAC) and remove it; its normal also gives the up "
+			"axis."));
+		par.addParam(RichEnum(
+			"vegetation",
+			0,
+			QStringList{"auto", "always", "never"},
+			"Vegetation mask",
+			"Colour mask (ExG - ExR, Otsu threshold) removing soil-coloured points: auto = only "
+			"near a found ground plane; always; never. Needs vertex colours."));
+		par.addParam(RichInt(
+			"sor_k",
+			16,
+			"SOR neighbours",
+			"Statistical outlier removal: neighbours whose mean distance is compared. 0 = off."));
+		par.addParam(RichFloat(
+			"sor_std",
+			2.0,
+			"SOR std ratio",
+			"Statistical outlier removal: points farther than mean + this many standard "
+			"deviations are removed."));
+		par.addParam(RichFloat(
+			"ror_radius",
+			0,
+			"ROR radius",
+			"Radius outlier removal: search radius in model units. 0 = off."));
+		par.addParam(RichInt(
+			"ror_min",
+			4,
+			"ROR min neighbours",
+			"Radius outlier removal: fewest other points within the radius for a point to stay."));
+		par.addParam(RichBool(
+			"all_components",
+			false,
+			"Keep all components",
+			"Keep every connected component instead of only the plant's."));
+		addUp(par);
+		break;
+	case FP_PLANT_SEGMENT: addSegmentParams(par); break;
+	case FP_PLANT_TRAITS:
+		addSegmentParams(par);
+		par.addParam(RichFloat(
+			"scale",
+			0,
+			"Scale (cm per unit)",
+			"Centimetres per model unit (e.g. 0.1 for a cloud in mm, 100 for metres); lengths "
+			"and areas are then in cm / cm². 0 = report in model units."));
+		break;
+	default: break;
+	}
+}
+
+psml::Outputs FilterPlantscanPlugin::run(
+	psml::Id id,
+	const RichParameterList& par,
+	MeshDocument& md,
+	unsigned int& postConditionMask,
+	vcg::CallBackPos* cb)
+{
+	MeshModel* mp = md.mm();
+	if (mp == nullptr)
+		throw MLException("plantscan: no current layer; load a plant point cloud first");
+	MeshModel& m = *mp;
+	psml::Outputs out;
+	try {
+		progress(cb, 0, "plantscan: copying the layer");
+		FlatLayer f = flatten(m);
+		const auto pos = slice(f.positions);
+		const auto col = slice(f.colors);
+		const auto nrm = slice(f.normals);
+		switch (id) {
+		case FP_PLANT_CLEAN: {
+			plantscan_ml::CleanParams p;
+			p.up_x = double(par.getFloat("up_x"));
+			p.up_y = double(par.getFloat("up_y"));
+			p.up_z = double(par.getFloat("up_z"));
+			p.voxel_size = double(par.getFloat("voxel_size"));
+			p.ground = par.getBool("ground");
+			p.vegetation = uint8_t(par.getEnum("vegetation"));
+			const int k = par.getInt("sor_k"), rmin = par.getInt("ror_min");
+			if (k < 0 || rmin < 0)
+				throw MLException("plantscan: sor_k and ror_min must be >= 0");
+			p.sor_k = uint32_t(k);
+			p.sor_std = double(par.getFloat("sor_std"));
+			p.ror_radius = double(par.getFloat("ror_radius"));
+			p.ror_min = uint32_t(rmin);
+			p.all_components = par.getBool("all_components");
+			progress(cb, 10, "plantscan: cleaning");
+			const plantscan_ml::CleanResult r = plantscan_ml::clean_cloud(pos, col, nrm, p);
+			progress(cb, 90, "plantscan: adding the cleaned layer");
+			const size_t n = r.source.size();
+			MeshModel* nm = md.addNewMesh("", m.label() + " (plant)", true);
+			nm->cm.Tr = m.cm.Tr;
+			const bool hasColor = m.hasDataMask(MeshModel::MM_VERTCOLOR);
+			if (hasColor)
+				nm->updateDataMask(MeshModel::MM_VERTCOLOR);
+			if (n > 0) {
+				auto vi = vcg::tri::Allocator<CMeshO>::AddVertices(nm->cm, n);
+				for (size_t i = 0; i < n; ++i, ++vi) {
+					const CMeshO::VertexType& src = *f.verts[r.source[i]];
+					vi->P() = Point3m(
+						Scalarm(r.positions[3 * i]),
+						Scalarm(r.positions[3 * i + 1]),
+						Scalarm(r.positions[3 * i + 2]));
+					vi->N() = src.N();
+					if (r.colors.size() == 3 * n)
+						vi->C() = vcg::Color4b(
+							(unsigned char) std::lround(r.colors[3 * i] * 255.0f),
+							(unsigned char) std::lround(r.colors[3 * i + 1] * 255.0f),
+							(unsigned char) std::lround(r.colors[3 * i + 2] * 255.0f),
+							255);
+					else
+						vi->C() = src.C();
+				}
+			}
+			vcg::tri::UpdateBounding<CMeshO>::Box(nm->cm);
+			say(std::string(r.log));
+			say("plantscan clean: kept " + std::to_string(n) + " of " +
+				std::to_string(r.input_points) + " points" +
+				(r.ground_found ? ", ground found" : ", no ground plane"));
+			out["kept_points"] = QVariant(int(n));
+			out["removed_points"] = QVariant(int(r.input_points - n));
+			out["ground_found"] = QVariant(r.ground_found);
+			postConditionMask = MeshModel::MM_NONE;
+			break;
+		}
+		case FP_PLANT_SEGMENT: {
+			progress(cb, 10, "plantscan: segmenting stem and leaves");
+			const plantscan_ml::SegmentResult r =
+				plantscan_ml::segment_cloud(pos, col, nrm, segmentParams(par));
+			progress(cb, 90, "plantscan: writing organ and leaf labels");
+			m.updateDataMask(MeshModel::MM_VERTCOLOR | MeshModel::MM_VERTQUALITY);
+			auto organ = scalarAttribute(m.cm, "organ");
+			auto leaf = scalarAttribute(m.cm, "leaf");
+			for (size_t i = 0; i < f.verts.size(); ++i) {
+				CMeshO::VertexPointer v = f.verts[i];
+				organ[v] = Scalarm(r.organ[i]);
+				leaf[v] = Scalarm(r.leaf[i]);
+				v->Q() = Scalarm(r.leaf[i]);
+				v->C() = vcg::Color4b(r.colors[3 * i], r.colors[3 * i + 1], r.colors[3 * i + 2], 255);
+			}
+			say(std::string(r.log));
+			say("plantscan segmentation (" + std::string(r.method) + "): " +
+				std::to_string(r.leaf_count) + " leaves, " + std::to_string(r.stem_points) +
+				" stem points, " + std::to_string(r.leaf_points) + " leaf points, " +
+				std::to_string(r.unlabelled_points) + " unlabelled");
+			out["radius"] = QVariant(double(r.radius));
+			out["leaf_count"] = QVariant(int(r.leaf_count));
+			out["stem_points"] = QVariant(int(r.stem_points));
+			out["leaf_points"] = QVariant(int(r.leaf_points));
+			out["unlabelled_points"] = QVariant(int(r.unlabelled_points));
+			postConditionMask = MeshModel::MM_VERTCOLOR | MeshModel::MM_VERTQUALITY;
+			break;
+		}
+		case FP_PLANT_TRAITS: {
+			const double scale = double(par.getFloat("scale"));
+			progress(cb, 10, "plantscan: segmenting and measuring");
+			const plantscan_ml::TraitsResult r =
+				plantscan_ml::measure_traits(pos, col, nrm, segmentParams(par), scale);
+			progress(cb, 95, "plantscan: reporting");
+			say(std::string(r.table));
+			out["leaf_count"] = QVariant(int(r.leaf_count));
+			out["stem_height"] = QVariant(double(r.stem_height));
+			out["plant_height"] = QVariant(double(r.plant_height));
+#if PLANTSCAN_ML_API >= 2022
+			out["leaf_ids"] = vector(r.leaf_id);
+			out["leaf_length"] = vector(r.leaf_length);
+			out["leaf_width"] = vector(r.leaf_width);
+			out["leaf_area"] = vector(r.leaf_area);
+#endif
+			postConditionMask = MeshModel::MM_NONE;
+			break;
+		}
+		default: throw MLException("plantscan: unknown filter");
+		}
+	}
+	catch (const rust::Error& e) {
+		throw MLException(QString::fromUtf8(e.what()));
+	}
+	catch (const std::bad_alloc&) {
+		throw MLException("plantscan: out of memory for layer \"" + m.label() + "\"");
+	}
+	progress(cb, 100, "plantscan: done");
+	return out;
+}
+
+#if PLANTSCAN_ML_API >= 2022
+
+FilterPlugin::FilterClass FilterPlantscanPlugin::getClass(const QAction* a) const
+{
+	switch (ID(a)) {
+	case FP_PLANT_CLEAN: return FilterClass(FilterPlugin::Cleaning | FilterPlugin::PointSet);
+	case FP_PLANT_SEGMENT:
+		return FilterClass(FilterPlugin::PointSet | FilterPlugin::VertexColoring | FilterPlugin::Quality);
+	default: return FilterClass(FilterPlugin::Measure | FilterPlugin::PointSet);
+	}
+}
+
+RichParameterList FilterPlantscanPlugin::initParameterList(const QAction* a, const MeshModel& m)
+{
+	RichParameterList par;
+	addParameters(ID(a), m, par);
+	return par;
+}
+
+std::map<std::string, QVariant> FilterPlantscanPlugin::applyFilter(
+	const QAction* a,
+	const RichParameterList& par,
+	MeshDocument& md,
+	unsigned int& postConditionMask,
+	vcg::CallBackPos* cb)
+{
+	return run(ID(a), par, md, postConditionMask, cb);
+}
+
+#else
+
+MeshFilterInterface::FilterClass FilterPlantscanPlugin::getClass(QAction* a)
+{
+	switch (ID(a)) {
+	case FP_PLANT_CLEAN: return FilterClass(MeshFilterInterface::Cleaning | MeshFilterInterface::PointSet);
+	case FP_PLANT_SEGMENT:
+		return FilterClass(
+			MeshFilterInterface::PointSet | MeshFilterInterface::VertexColoring |
+			MeshFilterInterface::Quality);
+	default: return FilterClass(MeshFilterInterface::Measure | MeshFilterInterface::PointSet);
+	}
+}
+
+void FilterPlantscanPlugin::initParameterSet(QAction* a, MeshModel& m, RichParameterList& par)
+{
+	addParameters(ID(a), m, par);
+}
+
+bool FilterPlantscanPlugin::applyFilter(
+	QAction* a,
+	MeshDocument& md,
+	const RichParameterList& par,
+	vcg::CallBackPos* cb)
+{
+	try {
+		unsigned int mask = 0;
+		const psml::Outputs out = run(ID(a), par, md, mask, cb);
+		for (const auto& kv : out)
+			say(kv.first + " = " + kv.second.toString().toStdString());
+		return true;
+	}
+	catch (const std::exception& e) {
+		errorMessage = QString::fromUtf8(e.what());
+		return false;
+	}
+}
+
+#endif
+
+MESHLAB_PLUGIN_NAME_EXPORTER(FilterPlantscanPlugin)

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# plantscan's MeshLab plugin in real MeshLab runtimes (issue 7): builds the
+# pymeshlab variant and runs the pytest suite in target/meshlab-venv, then
+# builds the Debian 12 meshlab 2020.09 variant and runs an .mlx script through
+# meshlabserver under xvfb, then builds the MeshLab 2025.07 desktop (float)
+# variant, which is not run. Installs what it needs (apt, pip) on first use.
+# PLANTSCAN_MESHLAB_VARIANTS="pymeshlab meshlab2020 gui" selects variants.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+variants="${PLANTSCAN_MESHLAB_VARIANTS:-pymeshlab meshlab2020 gui}"
+t0=$SECONDS
+cargo build -q --locked -p plantscan
+export PLANTSCAN_BIN="$root/target/debug/plantscan"
+for v in $variants; do
+	t=$SECONDS
+	plugin="$(meshlab-plugin/build.sh "$v")"
+	echo "meshlab-plugin: $v built in $((SECONDS - t)) s"
+	case "$v" in
+	pymeshlab)
+		PLANTSCAN_MESHLAB_PLUGIN="$plugin" target/meshlab-venv/bin/python -m pytest -q \
+			-p no:cacheprovider meshlab-plugin/tests
+		;;
+	meshlab2020)
+		PLANTSCAN_MESHLAB_PLUGIN="$plugin" meshlab-plugin/tests/meshlab2020/run.sh
+		;;
+	gui) echo "meshlab-plugin: gui variant built, not run (no MeshLab 2025.07 desktop here)" ;;
+	esac
+done
+echo "meshlab-plugin: $variants done in $((SECONDS - t0)) s"
