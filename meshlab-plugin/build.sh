@@ -10,8 +10,8 @@
 # Idempotent: installs only missing apt packages, fetches the MeshLab headers
 # (Debian's meshlab source package, sha256-pinned) once, creates the pymeshlab
 # venv once (target/meshlab-venv), and rebuilds only what changed.
-# Environment: PLANTSCAN_PROFILE=release|dev (cargo profile, default dev: the
-# workspace dev profile already optimises dependencies, and CI has it built).
+# Environment: PLANTSCAN_PROFILE=release|dev (cargo profile; default release,
+# which CI has already built for the demo step)..
 set -euo pipefail
 
 variant="${1:-}"
@@ -27,7 +27,7 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/.." && pwd)"
 target="$root/target"
 src_dir="$target/meshlab-src"
-profile="${PLANTSCAN_PROFILE:-dev}"
+profile="${PLANTSCAN_PROFILE:-release}"
 started=$SECONDS
 log() { echo "[meshlab-plugin $variant +$((SECONDS - started))s] $*" >&2; }
 

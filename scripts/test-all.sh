@@ -42,5 +42,6 @@ say "demo runs"
 cargo run --release --locked -q -p plantscan -- demo --quiet >/dev/null
 
 bash scripts/test-python.sh
+say "MeshLab plugin (pymeshlab, meshlabserver)"; bash scripts/test-meshlab.sh
 
 say "all tests passed"

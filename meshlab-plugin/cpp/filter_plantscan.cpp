@@ -87,6 +87,95 @@ CMeshO::PerVertexAttributeHandle<Scalarm> scalarAttribute(CMeshO& cm, const char
 	return vcg::tri::Allocator<CMeshO>::AddPerVertexAttribute<Scalarm>(cm, name);
 }
 
+void setPointFromResult(CMeshO::VertexType& v, const plantscan_ml::CleanResult& r, size_t i)
+{
+	v.P() = Point3m(
+		Scalarm(r.positions[3 * i]), Scalarm(r.positions[3 * i + 1]), Scalarm(r.positions[3 * i + 2]));
+	if (r.colors.size() == r.positions.size())
+		v.C() = vcg::Color4b(
+			(unsigned char) std::lround(r.colors[3 * i] * 255.0f),
+			(unsigned char) std::lround(r.colors[3 * i + 1] * 255.0f),
+			(unsigned char) std::lround(r.colors[3 * i + 2] * 255.0f),
+			255);
+}
+
+// The cleaned cloud as a new layer: the kept vertices of `m` (all their
+// attributes), at the positions (and colours) the cleaner returned.
+//
+// 2025 API: the host's own code copies the layer (MeshDocument::addNewMesh
+// (const CMeshO&), compiled into its libmeshlab-common), skipping vertices
+// marked deleted for the copy only; the plugin never resizes a mesh
+// container itself. That matters for pymeshlab, whose wheel is built from a
+// newer vcglib than the release headers: inline container code compiled
+// here (Allocator::AddVertices) corrupted the host's heap.
+// 2020 API: Debian's headers are the ones its meshlab was built from.
+MeshModel* addCleanedLayer(
+	MeshDocument& md, MeshModel& m, const FlatLayer& f, const plantscan_ml::CleanResult& r)
+{
+	const size_t n = r.source.size();
+	const QString label = m.label() + " (plant)";
+#if PLANTSCAN_ML_API >= 2022
+	// rank[k] = position of input point k among the kept ones (input order)
+	std::vector<int64_t> rank(f.verts.size(), -1);
+	for (size_t i = 0; i < n; ++i)
+		rank[r.source[i]] = 0;
+	int64_t next = 0;
+	for (auto& k : rank)
+		if (k == 0)
+			k = next++;
+	// mark the others deleted (and the faces using them), copy, unmark
+	std::vector<CMeshO::VertexPointer> marked;
+	std::vector<CMeshO::FacePointer> markedFaces;
+	for (size_t k = 0; k < f.verts.size(); ++k)
+		if (rank[k] < 0) {
+			f.verts[k]->SetD();
+			marked.push_back(f.verts[k]);
+		}
+	for (auto& fc : m.cm.face)
+		if (!fc.IsD() && (fc.V(0)->IsD() || fc.V(1)->IsD() || fc.V(2)->IsD())) {
+			fc.SetD();
+			markedFaces.push_back(&fc);
+		}
+	const int vn = m.cm.vn, fn = m.cm.fn;
+	m.cm.vn -= int(marked.size());
+	m.cm.fn -= int(markedFaces.size());
+	MeshModel* nm = nullptr;
+	try {
+		nm = md.addNewMesh(m.cm, label, true);
+	}
+	catch (...) {
+		for (auto v : marked) v->ClearD();
+		for (auto fc : markedFaces) fc->ClearD();
+		m.cm.vn = vn;
+		m.cm.fn = fn;
+		throw;
+	}
+	for (auto v : marked) v->ClearD();
+	for (auto fc : markedFaces) fc->ClearD();
+	m.cm.vn = vn;
+	m.cm.fn = fn;
+	if (size_t(nm->cm.vert.size()) != n)
+		throw MLException("plantscan: the cleaned layer has an unexpected number of vertices");
+	for (size_t i = 0; i < n; ++i)
+		setPointFromResult(nm->cm.vert[size_t(rank[r.source[i]])], r, i);
+#else
+	MeshModel* nm = md.addNewMesh("", label, true);
+	nm->cm.Tr = m.cm.Tr;
+	if (m.hasDataMask(MeshModel::MM_VERTCOLOR))
+		nm->updateDataMask(MeshModel::MM_VERTCOLOR);
+	if (n > 0) {
+		auto vi = vcg::tri::Allocator<CMeshO>::AddVertices(nm->cm, n);
+		for (size_t i = 0; i < n; ++i, ++vi) {
+			const CMeshO::VertexType& src = *f.verts[r.source[i]];
+			vi->N() = src.N();
+			vi->C() = src.C();
+			setPointFromResult(*vi, r, i);
+		}
+	}
+#endif
+	return nm;
+}
+
 const QStringList METHODS = {"auto", "euclidean", "dbscan", "kmeans"};
 
 void addUp(RichParameterList& par)
@@ -350,31 +439,8 @@ psml::Outputs FilterPlantscanPlugin::run(
 			const plantscan_ml::CleanResult r = plantscan_ml::clean_cloud(pos, col, nrm, p);
 			progress(cb, 90, "plantscan: adding the cleaned layer");
 			const size_t n = r.source.size();
-			MeshModel* nm = md.addNewMesh("", m.label() + " (plant)", true);
-			nm->cm.Tr = m.cm.Tr;
-			const bool hasColor = m.hasDataMask(MeshModel::MM_VERTCOLOR);
-			if (hasColor)
-				nm->updateDataMask(MeshModel::MM_VERTCOLOR);
-			if (n > 0) {
-				auto vi = vcg::tri::Allocator<CMeshO>::AddVertices(nm->cm, n);
-				for (size_t i = 0; i < n; ++i, ++vi) {
-					const CMeshO::VertexType& src = *f.verts[r.source[i]];
-					vi->P() = Point3m(
-						Scalarm(r.positions[3 * i]),
-						Scalarm(r.positions[3 * i + 1]),
-						Scalarm(r.positions[3 * i + 2]));
-					vi->N() = src.N();
-					if (r.colors.size() == 3 * n)
-						vi->C() = vcg::Color4b(
-							(unsigned char) std::lround(r.colors[3 * i] * 255.0f),
-							(unsigned char) std::lround(r.colors[3 * i + 1] * 255.0f),
-							(unsigned char) std::lround(r.colors[3 * i + 2] * 255.0f),
-							255);
-					else
-						vi->C() = src.C();
-				}
-			}
-			vcg::tri::UpdateBounding<CMeshO>::Box(nm->cm);
+			MeshModel* nm = addCleanedLayer(md, m, f, r);
+			psml::updateBoxAndNormals(*nm);
 			say(std::string(r.log));
 			say("plantscan clean: kept " + std::to_string(n) + " of " +
 				std::to_string(r.input_points) + " points" +

@@ -67,6 +67,32 @@ def plants(tmp_path_factory) -> dict:
     return out
 
 
+# pymeshlab 2025.7.post1 itself (no plugin loaded) segfaults when a MeshSet
+# in which a filter raised is destroyed and another one is used, e.g.
+#   ms = MeshSet(); ms.load_new_mesh(p)
+#   ms.apply_filter("compute_scalar_by_function_per_vertex", q="x+(")  # raises
+#   ms = MeshSet(); ms.load_new_mesh(p)                               # SIGSEGV
+# (docs/meshlab.md). The session itself survives the error (the tests go on
+# using the same MeshSet), so every MeshSet is kept alive until the end and
+# the process leaves without destroying them.
+_KEEP = []
+_STATUS = {"code": 0}
+
+
 @pytest.fixture()
 def ms(plugin_loaded) -> pymeshlab.MeshSet:
-    return pymeshlab.MeshSet()
+    m = pymeshlab.MeshSet()
+    _KEEP.append(m)
+    return m
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _STATUS["code"] = int(exitstatus)
+
+
+def pytest_unconfigure(config):
+    import sys
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(_STATUS["code"])
