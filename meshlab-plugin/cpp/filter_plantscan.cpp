@@ -104,10 +104,11 @@ void setPointFromResult(CMeshO::VertexType& v, const plantscan_ml::CleanResult& 
 //
 // 2025 API: the host's own code copies the layer (MeshDocument::addNewMesh
 // (const CMeshO&), compiled into its libmeshlab-common), skipping vertices
-// marked deleted for the copy only; the plugin never resizes a mesh
-// container itself. That matters for pymeshlab, whose wheel is built from a
-// newer vcglib than the release headers: inline container code compiled
-// here (Allocator::AddVertices) corrupted the host's heap.
+// marked deleted for the copy only, so every attribute of the kept vertices
+// comes along and the plugin never resizes a host mesh container with
+// inline vcglib code compiled against headers that may differ from the
+// ones the host was built from (a precaution: the pymeshlab wheel's vcglib
+// revision is not published with it).
 // 2020 API: Debian's headers are the ones its meshlab was built from.
 MeshModel* addCleanedLayer(
 	MeshDocument& md, MeshModel& m, const FlatLayer& f, const plantscan_ml::CleanResult& r)

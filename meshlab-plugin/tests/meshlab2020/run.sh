@@ -85,7 +85,36 @@ check "output written" test -s "$work/out.ply"
 check "labels equal plantscan segment" "$py" "$here/compare_ply.py" "$work/out.ply" "$work/seg/segmented.ply"
 check "trait table logged" grep -q "plant: .* leaves, stem height" "$work/seg.log"
 
-# 3. a bad cloud: the script fails with plantscan's message, no crash
+# 3. cleaning a plant with ground: a new, smaller layer is the output
+"$bin" --quiet synth --species maize --stage 0.5 --points 8000 --seed 2 --out "$work/ground"
+cat >"$work/clean.mlx" <<'MLX'
+<!DOCTYPE FilterScript>
+<FilterScript>
+ <filter name="Plant: clean point cloud">
+  <Param type="RichFloat" value="0" name="voxel_size" description="Voxel size" tooltip=""/>
+  <Param type="RichBool" value="true" name="ground" description="Remove ground" tooltip=""/>
+  <Param type="RichEnum" value="0" name="vegetation" enum_cardinality="3" enum_val0="auto" enum_val1="always" enum_val2="never" description="Vegetation mask" tooltip=""/>
+  <Param type="RichInt" value="16" name="sor_k" description="SOR neighbours" tooltip=""/>
+  <Param type="RichFloat" value="2" name="sor_std" description="SOR std ratio" tooltip=""/>
+  <Param type="RichFloat" value="0" name="ror_radius" description="ROR radius" tooltip=""/>
+  <Param type="RichInt" value="4" name="ror_min" description="ROR min neighbours" tooltip=""/>
+  <Param type="RichBool" value="false" name="all_components" description="Keep all components" tooltip=""/>
+  <Param type="RichFloat" value="0" name="up_x" description="Up X" tooltip=""/>
+  <Param type="RichFloat" value="0" name="up_y" description="Up Y" tooltip=""/>
+  <Param type="RichFloat" value="0" name="up_z" description="Up Z" tooltip=""/>
+ </filter>
+</FilterScript>
+MLX
+set +e
+server -i "$work/ground/plant.ply" -o "$work/clean_out.ply" -m vc -s "$work/clean.mlx" -l "$work/clean.log" >"$work/clean_server.log" 2>&1
+rc=$?
+set -e
+check "clean script exits 0" test "$rc" = 0
+kept="$(grep -a -m1 '^element vertex' "$work/clean_out.ply" 2>/dev/null | awk '{print $3}')"
+check "cleaned layer smaller than the input (${kept:-none} of 8000+)" bash -c "[ -n '$kept' ] && [ '$kept' -gt 0 ] && [ '$kept' -lt 8000 ]"
+check "clean log names the ground step" grep -q "ground" "$work/clean.log"
+
+# 4. a bad cloud: the script fails with plantscan's message, no crash
 "$py" - "$work/nan.ply" <<'PY'
 import sys
 with open(sys.argv[1], "w") as f:
