@@ -46,9 +46,6 @@ else
 	ml_version="$ML_2025_VERSION" ml_orig="$ML_2025_ORIG" ml_sha="$ML_2025_SHA256" ml_tree="$src_dir/2025.07"
 fi
 
-apt_get() {
-	DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout=900 -o Acquire::Retries=3 "$@"
-}
 as_root() {
 	if [ "$(id -u)" = 0 ]; then "$@"; else sudo "$@"; fi
 }
@@ -68,7 +65,7 @@ for p in "${pkgs[@]}"; do
 done
 if [ ${#missing[@]} -gt 0 ]; then
 	log "installing ${missing[*]}"
-	as_root apt-get -o DPkg::Lock::Timeout=900 update -qq || true
+	as_root apt-get -o DPkg::Lock::Timeout=900 update -qq >&2 || true
 	as_root env DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout=900 \
 		-o Acquire::Retries=3 install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
@@ -90,11 +87,11 @@ Suites: sid bookworm
 Components: main
 Signed-By: /usr/share/keyrings/debian-archive-keyring.gpg
 EOF
-			as_root apt-get -o DPkg::Lock::Timeout=900 -o Acquire::Retries=3 update -qq
+			as_root apt-get -o DPkg::Lock::Timeout=900 -o Acquire::Retries=3 update -qq >&2
 		fi
 		log "fetching meshlab=$ml_version source"
 		(cd "$src_dir" && apt-get -o Acquire::Retries=3 source --download-only --tar-only "meshlab=$ml_version" >/dev/null 2>&1 ||
-			apt-get -o Acquire::Retries=3 source --download-only --tar-only "meshlab=$ml_version")
+			apt-get -o Acquire::Retries=3 source --download-only --tar-only "meshlab=$ml_version" >&2)
 	fi
 	echo "$ml_sha  $src_dir/$ml_orig" | sha256sum -c --quiet - || {
 		echo "$src_dir/$ml_orig: sha256 mismatch (expected $ml_sha)" >&2
@@ -113,8 +110,8 @@ pymeshlab)
 	venv="$target/meshlab-venv"
 	if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import pymeshlab, pytest, numpy' 2>/dev/null; then
 		log "creating $venv (pymeshlab==$PYMESHLAB_VERSION)"
-		python3 -m venv "$venv"
-		"$venv/bin/pip" install -q --disable-pip-version-check "pymeshlab==$PYMESHLAB_VERSION" pytest numpy
+		python3 -m venv "$venv" >&2
+		"$venv/bin/pip" install -q --disable-pip-version-check "pymeshlab==$PYMESHLAB_VERSION" pytest numpy >&2
 	fi
 	ml_libdir="$("$venv/bin/python" -c 'import os, pymeshlab; print(os.path.join(os.path.dirname(pymeshlab.__file__), "lib"))')"
 	qt_libdir="$ml_libdir"
@@ -130,7 +127,7 @@ gui)
 		log "building libmeshlab-common 2025.07 (float) from source"
 		cmake -S "$here/cmake/meshlab-common" -B "$target/meshlab/common-2025.07-float/build" \
 			-DMESHLAB_SRC="$ml_tree" -DCMAKE_BUILD_TYPE=Release >/dev/null
-		cmake --build "$target/meshlab/common-2025.07-float/build" -j "$(nproc)"
+		cmake --build "$target/meshlab/common-2025.07-float/build" -j "$(nproc)" >&2
 		mkdir -p "$ml_libdir"
 		cp "$target/meshlab/common-2025.07-float/build/libmeshlab-common.so" "$ml_libdir/"
 	fi

@@ -10,8 +10,13 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 variants="${PLANTSCAN_MESHLAB_VARIANTS:-pymeshlab meshlab2020 gui}"
 t0=$SECONDS
-cargo build -q --locked -p plantscan
-export PLANTSCAN_BIN="$root/target/debug/plantscan"
+# The reference CLI in the plugin's profile (release: built by the demo step
+# of test-all.sh already), so both sides run the same compiled core.
+profile="${PLANTSCAN_PROFILE:-release}"
+cargo build -q --locked -p plantscan --profile "$profile"
+prof_dir="$profile"
+[ "$profile" = dev ] && prof_dir=debug
+export PLANTSCAN_BIN="$root/target/$prof_dir/plantscan" PLANTSCAN_PROFILE="$profile"
 for v in $variants; do
 	t=$SECONDS
 	plugin="$(meshlab-plugin/build.sh "$v")"
