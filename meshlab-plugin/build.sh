@@ -136,7 +136,10 @@ esac
 
 # --- the Rust staticlib and the cxx bridge headers -----------------------------
 log "cargo build -p plantscan-meshlab ($profile)"
-(cd "$root" && cargo build -q --locked -p plantscan-meshlab --profile "$profile")
+# Together with the CLI: one feature resolution for both, the same as the
+# CLI's alone, so the core compiled for `plantscan` (test-all.sh's demo step)
+# is reused instead of compiled a second time with other dependency features.
+(cd "$root" && cargo build -q --locked -p plantscan-meshlab -p plantscan --profile "$profile")
 prof_dir="$profile"
 [ "$profile" = dev ] && prof_dir=debug
 rust_lib="$target/$prof_dir/libplantscan_meshlab.a"
