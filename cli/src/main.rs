@@ -63,6 +63,8 @@ enum Command {
     Info(commands::info::Args),
     /// Run the whole pipeline on a built-in synthetic plant; no input needed.
     Demo(commands::demo::Args),
+    /// COLMAP/VisualSFM workspace → traits; `convert` and `analyze` models.
+    Colmap(commands::colmap::Args),
 }
 
 /// Options shared by every command once parsed.
@@ -110,6 +112,7 @@ fn main() -> ExitCode {
         Command::Measure(a) => commands::measure::run(a, g),
         Command::Info(a) => commands::info::run(a, g),
         Command::Demo(a) => commands::demo::run(a, g),
+        Command::Colmap(a) => commands::colmap::run(a, g),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -5,12 +5,16 @@
 //! output frame, so scale and up are arbitrary and known. Used by tests,
 //! benches and `scripts/test-colmap.sh`; not a renderer.
 
+use std::path::{Path, PathBuf};
+
 use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
+use plantscan_core::io::{write_atomic, write_ply_cloud, WriteOptions};
 use plantscan_core::synth::{self, Similarity, SynthOptions, SynthPlant};
 use plantscan_core::{Error, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::io::ModelFormat;
 use crate::model::{
     Camera, CameraModel, Image, Point2D, Point3D, Reconstruction, Rigid3, TrackElement,
 };
@@ -395,4 +399,80 @@ pub fn all_models_reconstruction(
         }
     }
     rec
+}
+
+/// Writes `m` as a COLMAP workspace in `root`: `sparse/0` (binary),
+/// `dense/sparse` (binary), `dense/fused.ply` (the plant's cloud, in the
+/// model frame) with `dense/fused.ply.vis` (the images each point projects
+/// into), an empty `images/`, and `truth.json` (the plant's truth plus the
+/// model's up and scale). Returns the files written.
+pub fn write_synthetic_workspace(root: &Path, m: &SyntheticModel) -> Result<Vec<PathBuf>> {
+    let mut files =
+        crate::io::write_model(&root.join("sparse/0"), &m.rec, ModelFormat::Binary, &[])?;
+    let dense = root.join("dense");
+    files.extend(crate::io::write_model(
+        &dense.join("sparse"),
+        &m.rec,
+        ModelFormat::Binary,
+        &[],
+    )?);
+    for d in [
+        root.join("images"),
+        dense.join("images"),
+        dense.join("stereo/depth_maps"),
+    ] {
+        std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+    }
+    let cloud = &m.plant.cloud;
+    let ply = dense.join("fused.ply");
+    write_ply_cloud(&ply, cloud, &WriteOptions::default())?;
+    files.push(ply);
+    // Visibility: indices (0-based, image order) of the images a point
+    // projects into.
+    let poses: Vec<(&Image, &Camera)> = m
+        .rec
+        .images
+        .values()
+        .map(|im| (im, &m.rec.cameras[&im.camera_id]))
+        .collect();
+    let vis: Vec<Vec<u32>> = cloud
+        .positions
+        .iter()
+        .map(|x| {
+            poses
+                .iter()
+                .enumerate()
+                .filter(|(_, (im, cam))| {
+                    let q = im.cam_from_world.apply(x);
+                    let (f, cx, cy) = (
+                        cam.params[0],
+                        cam.width as f64 / 2.0,
+                        cam.height as f64 / 2.0,
+                    );
+                    q.z > 0.0 && {
+                        let u = f * q.x / q.z + cx;
+                        let v = f * q.y / q.z + cy;
+                        (0.0..cam.width as f64).contains(&u)
+                            && (0.0..cam.height as f64).contains(&v)
+                    }
+                })
+                .map(|(k, _)| k as u32)
+                .collect()
+        })
+        .collect();
+    let vp = dense.join("fused.ply.vis");
+    let vb = crate::dense::vis_bytes(&vis);
+    write_atomic(&vp, &[], |w| w.write_all(&vb))?;
+    files.push(vp);
+    let truth = serde_json::json!({
+        "plant": m.plant.truth,
+        "up": [m.up.x, m.up.y, m.up.z],
+        "cm_per_unit": m.cm_per_unit,
+    });
+    let tp = root.join("truth.json");
+    let text =
+        serde_json::to_string_pretty(&truth).map_err(|e| Error::InvalidInput(e.to_string()))?;
+    write_atomic(&tp, &[], |w| w.write_all(text.as_bytes()))?;
+    files.push(tp);
+    Ok(files)
 }

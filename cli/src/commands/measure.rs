@@ -266,7 +266,24 @@ pub fn trait_table(t: &PlantTraits) -> String {
 /// Runs the command.
 pub fn run(a: Args, g: Global) -> Result<()> {
     let scale = scale(&a)?;
-    let sa = segment::Args {
+    let sa = segment_args(&a);
+    let opts = segment::options(&sa)?;
+    let outs = output_paths(&a.out);
+    segment::check_outputs(
+        &a.cloud,
+        &outs.iter().map(PathBuf::as_path).collect::<Vec<_>>(),
+    )?;
+    let s = segment::read_and_segment(&a.cloud, &opts, g)?;
+    let (t, text) = measure_and_write(&a.cloud, &a.out, a.ascii, "measure", &opts, &s, scale, g)?;
+    if g.json {
+        return super::print_text(&text);
+    }
+    print_summary(&a.cloud, &a.out, &s, &t, g)
+}
+
+/// The `plantscan segment` arguments `measure` runs with.
+pub fn segment_args(a: &Args) -> segment::Args {
+    segment::Args {
         cloud: a.cloud.clone(),
         out: a.out.clone(),
         method: a.method,
@@ -275,28 +292,42 @@ pub fn run(a: Args, g: Global) -> Result<()> {
         up: a.up,
         no_clean: a.no_clean,
         ascii: a.ascii,
-    };
-    let opts = segment::options(&sa)?;
-    let tj = a.out.join(TRAITS_JSON);
-    let tc = a.out.join(TRAITS_CSV);
-    segment::check_outputs(
-        &a.cloud,
-        &[
-            &a.out.join(segment::PLY_NAME),
-            &a.out.join(segment::JSON_NAME),
-            &tj,
-            &tc,
-        ],
-    )?;
-    let s = segment::read_and_segment(&a.cloud, &opts, g)?;
+    }
+}
 
+/// The four files `measure` writes in `dir`.
+pub fn output_paths(dir: &Path) -> [PathBuf; 4] {
+    [
+        dir.join(segment::PLY_NAME),
+        dir.join(segment::JSON_NAME),
+        dir.join(TRAITS_JSON),
+        dir.join(TRAITS_CSV),
+    ]
+}
+
+/// Measures the traits of a segmented cloud and writes the `segment`
+/// outputs plus `traits.json` / `traits.csv` into `out`, never over
+/// `input`; returns the traits and the traits document's text. Shared by
+/// `measure` and `colmap`.
+#[allow(clippy::too_many_arguments)]
+pub fn measure_and_write(
+    input: &Path,
+    out: &Path,
+    ascii: bool,
+    command: &str,
+    opts: &plantscan_core::pipeline::SegmentPipelineOptions,
+    s: &segment::Segmented,
+    scale: Option<f64>,
+    g: Global,
+) -> Result<(PlantTraits, String)> {
     let stage = Stage::start("measuring traits", g.quiet);
     let t = measure_segmented(&s.cloud, &s.result, scale)
-        .with_context(|| a.cloud.display().to_string())?;
+        .with_context(|| input.display().to_string())?;
     stage.done();
 
-    segment::write_segment_outputs(&a.cloud, &a.out, a.ascii, "measure", &opts, &s, g)?;
-    let protect = [a.cloud.clone()];
+    segment::write_segment_outputs(input, out, ascii, command, opts, s, g)?;
+    let [_, _, tj, tc] = output_paths(out);
+    let protect = [input.to_path_buf()];
     let text = serde_json::to_string_pretty(&t)?;
     io::write_atomic(&tj, &protect, |w| {
         w.write_all(text.as_bytes())?;
@@ -304,32 +335,31 @@ pub fn run(a: Args, g: Global) -> Result<()> {
     })?;
     let csv = traits_csv(&t);
     io::write_atomic(&tc, &protect, |w| w.write_all(csv.as_bytes()))?;
+    Ok((t, text))
+}
 
-    if g.json {
-        return super::print_text(&text);
-    }
+/// Prints the human summary of a measurement (nothing with `--quiet`).
+pub fn print_summary(
+    input: &Path,
+    out: &Path,
+    s: &segment::Segmented,
+    t: &PlantTraits,
+    g: Global,
+) -> Result<()> {
     if !g.quiet {
         println!(
             "{}: {} ({}, {:.2} s)",
-            a.cloud.display(),
+            input.display(),
             s.result.segmentation.method,
             t.units,
             s.pipeline_s + t.method.timings.get("total").copied().unwrap_or(0.0)
         );
-        super::print_text(&trait_table(&t))?;
-        println!("  → {}", out_list(&a.out).join(", "));
+        super::print_text(&trait_table(t))?;
+        let list: Vec<String> = output_paths(out)
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect();
+        println!("  → {}", list.join(", "));
     }
     Ok(())
-}
-
-fn out_list(dir: &Path) -> Vec<String> {
-    [
-        segment::PLY_NAME,
-        segment::JSON_NAME,
-        TRAITS_JSON,
-        TRAITS_CSV,
-    ]
-    .iter()
-    .map(|n| dir.join(n).display().to_string())
-    .collect()
 }

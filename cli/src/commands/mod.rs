@@ -1,6 +1,7 @@
 //! One module per subcommand, plus the helpers they share.
 
 pub mod clean;
+pub mod colmap;
 pub mod demo;
 pub mod info;
 pub mod measure;

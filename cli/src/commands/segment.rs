@@ -352,7 +352,19 @@ pub fn read_and_segment(
     };
     let (cloud, read) = super::read_input_with(input, &ropts)?;
     let read_s = stage.done();
+    segment_loaded(input, cloud, read, read_s, opts, g)
+}
 
+/// Runs the pipeline on a cloud already loaded from `input` (named in
+/// errors), e.g. by `plantscan colmap`.
+pub fn segment_loaded(
+    input: &Path,
+    cloud: PointCloud,
+    read: ReadReport,
+    read_s: f64,
+    opts: &SegmentPipelineOptions,
+    g: Global,
+) -> Result<Segmented> {
     let stage = Stage::start(
         if opts.clean.is_some() {
             "cleaning and segmenting"
