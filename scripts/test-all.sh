@@ -41,4 +41,6 @@ cargo build --manifest-path fuzz/Cargo.toml --locked 2>/dev/null || cargo build 
 say "demo runs"
 cargo run --release --locked -q -p plantscan -- demo --quiet >/dev/null
 
+scripts/test-colmap.sh   # COLMAP 3.8 + pycolmap 4.2.1 cross-checks (issue 6)
+
 say "all tests passed"

@@ -329,7 +329,11 @@ pub fn read_rigs(bytes: &[u8], path: &Path) -> Result<BTreeMap<u32, Rig>> {
         r.record = i as u64;
         let id = r.u32("rig_id")?;
         let ns = r.u32("num_sensors")?;
-        let ns = r.bound(u64::from(ns), "num_sensors", MIN_SENSOR)?;
+        // The reference sensor takes 8 bytes, every other one at least 9.
+        let ns = r.bound(u64::from(ns), "num_sensors", 8)?;
+        if ns > 1 {
+            r.bound(ns as u64 - 1, "num_sensors", MIN_SENSOR)?;
+        }
         let mut rig = Rig {
             ref_sensor: None,
             sensors: Vec::new(),

@@ -78,7 +78,9 @@ pub struct SyntheticModel {
     pub cm_per_unit: f64,
 }
 
-fn params_for(model: CameraModel, f: f64, cx: f64, cy: f64) -> Vec<f64> {
+/// Parameters of `model` with focal length `f`, principal point `(cx, cy)`
+/// and zero distortion.
+pub fn default_params(model: CameraModel, f: f64, cx: f64, cy: f64) -> Vec<f64> {
     let mut p = vec![0.0; model.num_params()];
     // Single-focal models start `f, cx, cy`; two-focal models `fx, fy, cx, cy`;
     // equirectangular has `w, h`.
@@ -133,7 +135,7 @@ pub fn synthetic_model(o: &SyntheticOptions) -> Result<SyntheticModel> {
             model: o.model,
             width: o.width,
             height: o.height,
-            params: params_for(o.model, f, w / 2.0, hgt / 2.0),
+            params: default_params(o.model, f, w / 2.0, hgt / 2.0),
         },
     );
     // Poses in the plant frame, then mapped to the model frame.

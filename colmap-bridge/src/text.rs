@@ -2,8 +2,9 @@
 //! `points3D.txt`, and 4.x `rigs.txt`, `frames.txt`) as
 //! `colmap/scene/reconstruction_io_text.cc` reads and writes them: `#`
 //! comments, space-separated fields, two lines per image (the second, the
-//! keypoints, may be empty), `-1` for "no 3D point". Numbers are written in
-//! Rust's shortest round-trip form, so text ↔ binary is exact.
+//! keypoints, may be empty), `-1` for "no 3D point". Numbers are written
+//! with 17 significant digits ([`g17`]), so text ↔ binary is exact both
+//! here and in COLMAP.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -314,9 +315,55 @@ pub fn read_frames(text: &str, path: &Path) -> Result<BTreeMap<u32, Frame>> {
     Ok(out)
 }
 
-/// Shortest round-trip decimal of `v` (`1e-7`, `0.5`, `3.0`).
+/// `v` as C's `%.17g` (what COLMAP writes with `precision(17)`): 17
+/// significant digits, trailing zeros dropped. Shortest round-trip output
+/// would be exact for Rust but not for COLMAP's reader, which parses with
+/// `std::stold` and rounds twice (long double, then double); 17 digits
+/// survive that.
+pub fn g17(v: f64) -> String {
+    if v.is_nan() {
+        return "nan".into();
+    }
+    if v.is_infinite() {
+        return if v > 0.0 { "inf".into() } else { "-inf".into() };
+    }
+    if v == 0.0 {
+        return if v.is_sign_negative() {
+            "-0".into()
+        } else {
+            "0".into()
+        };
+    }
+    let e = format!("{v:.16e}");
+    let (mant, exp) = e.split_once('e').unwrap_or((&e, "0"));
+    let exp: i32 = exp.parse().unwrap_or(0);
+    let neg = mant.starts_with('-');
+    let digits: String = mant.chars().filter(char::is_ascii_digit).collect();
+    let trim = |s: String| -> String {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
+    let body = if !(-4..17).contains(&exp) {
+        let m = trim(format!("{}.{}", &digits[..1], &digits[1..]));
+        format!("{m}e{}{:02}", if exp < 0 { '-' } else { '+' }, exp.abs())
+    } else if exp < 0 {
+        trim(format!("0.{}{digits}", "0".repeat((-exp - 1) as usize)))
+    } else {
+        let p = exp as usize + 1;
+        trim(format!("{}.{}", &digits[..p], &digits[p..]))
+    };
+    if neg {
+        format!("-{body}")
+    } else {
+        body
+    }
+}
+
 fn num(s: &mut String, v: f64) {
-    let _ = write!(s, "{v:?}");
+    s.push_str(&g17(v));
 }
 
 fn rigid(s: &mut String, p: &Rigid3) {

@@ -503,3 +503,38 @@ fn dangling_references_fail_validation() {
     r.cameras.get_mut(&1).unwrap().params.pop();
     assert!(r.validate(p("m")).is_err());
 }
+
+#[test]
+fn g17_matches_printf_and_round_trips() {
+    use plantscan_colmap::text::g17;
+    // Values checked against C's printf("%.17g").
+    let cases = [
+        (0.5, "0.5"),
+        (1.0, "1"),
+        (-2.25, "-2.25"),
+        (420.92547995592747, "420.92547995592747"),
+        (0.1, "0.10000000000000001"),
+        (1e-7, "9.9999999999999995e-08"),
+        (1e21, "1e+21"),
+        (123456789012345680.0, "1.2345678901234568e+17"),
+        (0.0001, "0.0001"),
+        (1e-5, "1.0000000000000001e-05"),
+        (-0.0, "-0"),
+        (0.0, "0"),
+    ];
+    for (v, want) in cases {
+        assert_eq!(g17(v), want, "{v:e}");
+    }
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    for _ in 0..20_000 {
+        let v = f64::from_bits(rng.random::<u64>());
+        if v.is_finite() {
+            assert_eq!(
+                g17(v).parse::<f64>().unwrap().to_bits(),
+                v.to_bits(),
+                "{v:e}"
+            );
+        }
+    }
+}
