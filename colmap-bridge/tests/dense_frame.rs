@@ -336,3 +336,29 @@ fn camera_up_matches_ground_plane_on_synthetic_plant() {
     let n = Vector3::from(g.normal.unwrap());
     assert!(n.angle(&s.up).to_degrees() < 2.0);
 }
+
+#[test]
+fn discovery_finds_visualsfm_nvm_and_pmvs_cloud() {
+    let d = tempfile::tempdir().unwrap();
+    let root = d.path();
+    std::fs::write(root.join("scene.nvm"), NVM).unwrap();
+    let models = root.join("scene.nvm.cmvs/00/models");
+    std::fs::create_dir_all(&models).unwrap();
+    let s = small_synthetic(0);
+    write_ply_cloud(
+        &models.join("option-0000.ply"),
+        &s.plant.cloud,
+        &WriteOptions::default(),
+    )
+    .unwrap();
+    let w = discover(root).unwrap();
+    assert_eq!(w.nvm.as_deref(), Some(root.join("scene.nvm").as_path()));
+    assert!(w.sparse_model.is_none());
+    let c = w.densest().unwrap();
+    assert_eq!(c.kind, CloudKind::Pmvs);
+    assert_eq!(c.points, s.plant.cloud.len() as u64);
+    assert!(w
+        .clouds
+        .iter()
+        .any(|c| c.kind == CloudKind::NvmSparse && c.points == 2));
+}

@@ -538,3 +538,35 @@ fn g17_matches_printf_and_round_trips() {
         }
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
+    /// Random byte edits of valid files: a value or a typed error, never a
+    /// panic (the fuzz targets do this at scale).
+    #[test]
+    fn mutated_binary_files_never_panic(
+        which in 0usize..5,
+        edits in proptest::collection::vec((0usize..4096, proptest::prelude::any::<u8>()), 1..8),
+    ) {
+        let rec = all_models_reconstruction(1, 4, 10, true);
+        let mut b = match which {
+            0 => binary::write_cameras(&rec),
+            1 => binary::write_images(&rec),
+            2 => binary::write_points3d(&rec),
+            3 => binary::write_rigs(&rec),
+            _ => binary::write_frames(&rec),
+        };
+        for (at, v) in edits {
+            let n = b.len();
+            b[at % n] = v;
+        }
+        let path = Path::new("m.bin");
+        let _ = match which {
+            0 => binary::read_cameras(&b, path).map(|_| ()),
+            1 => binary::read_images(&b, path).map(|_| ()),
+            2 => binary::read_points3d(&b, path).map(|_| ()),
+            3 => binary::read_rigs(&b, path).map(|_| ()),
+            _ => binary::read_frames(&b, path).map(|_| ()),
+        };
+    }
+}
