@@ -41,6 +41,7 @@ cargo build --manifest-path fuzz/Cargo.toml --locked 2>/dev/null || cargo build 
 say "demo runs"
 cargo run --release --locked -q -p plantscan -- demo --quiet >/dev/null
 
+bash scripts/test-colmap.sh   # COLMAP 3.8 + pycolmap 4.2.1 cross-checks (issue 6)
 bash scripts/test-python.sh
 say "MeshLab plugin (pymeshlab, meshlabserver)"; bash scripts/test-meshlab.sh
 

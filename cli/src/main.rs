@@ -65,6 +65,8 @@ enum Command {
     Demo(commands::demo::Args),
     /// Measure many clouds in parallel (resumable): a folder each + summary.csv.
     Batch(commands::batch::Args),
+    /// COLMAP/VisualSFM workspace → traits; `convert` and `analyze` models.
+    Colmap(commands::colmap::Args),
 }
 
 /// Options shared by every command once parsed.
@@ -113,6 +115,7 @@ fn main() -> ExitCode {
         Command::Info(a) => commands::info::run(a, g),
         Command::Demo(a) => commands::demo::run(a, g),
         Command::Batch(a) => commands::batch::run(a, g),
+        Command::Colmap(a) => commands::colmap::run(a, g),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

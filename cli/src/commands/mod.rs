@@ -2,6 +2,7 @@
 
 pub mod batch;
 pub mod clean;
+pub mod colmap;
 pub mod demo;
 pub mod info;
 pub mod measure;
