@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
+use plantscan_core::synth::render::{write_rendering, RenderOptions, Renderer};
 use plantscan_core::synth::{self, Species, SynthOptions};
 use serde_json::json;
 
@@ -17,7 +18,8 @@ with int properties `organ` — 0 background, 1 stem, 2 leaf, 3 outlier — and 
 (exact traits; see docs/synthetic-plants.md).\n\nExamples:\n  \
 plantscan synth --species maize --stage 0.8 --out maize/\n  \
 plantscan synth --species lettuce --points 400000 --noise 0.05 --outliers 0.02 --out lettuce/\n  \
-plantscan synth --species tomato --no-ground --random-frame --out tomato-sfm/"
+plantscan synth --species tomato --no-ground --random-frame --out tomato-sfm/\n  \
+plantscan synth --species chilli --pot --render 36 --rings 3 --out chilli-photos/"
 )]
 pub struct Args {
     /// Species preset: chilli, tomato, maize, lettuce or cauliflower.
@@ -59,6 +61,26 @@ pub struct Args {
     /// Random seed (same seed and options → identical output).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Also render N textured images from camera rings around the plant, with
+    /// exact cameras (cameras.json) and true depth and normal maps
+    /// (docs/render.md).
+    #[arg(long, value_name = "N")]
+    pub render: Option<usize>,
+    /// Rendered image width in pixels.
+    #[arg(long, default_value_t = 640, requires = "render")]
+    pub width: usize,
+    /// Rendered image height in pixels.
+    #[arg(long, default_value_t = 480, requires = "render")]
+    pub height: usize,
+    /// Number of camera rings (heights and distances) the images are shared over.
+    #[arg(long, default_value_t = 3, requires = "render")]
+    pub rings: usize,
+    /// Horizontal field of view of the rendered images, degrees.
+    #[arg(long, default_value_t = 50.0, requires = "render")]
+    pub fov: f64,
+    /// Supersampling (odd; samples per pixel along each axis).
+    #[arg(long, default_value_t = 3, requires = "render")]
+    pub supersample: usize,
     /// Output folder (created if missing).
     #[arg(long, short)]
     pub out: PathBuf,
@@ -97,10 +119,27 @@ pub fn options(a: &Args) -> SynthOptions {
     o
 }
 
+/// The renderer options from the arguments (`None` without `--render`).
+pub fn render_options(a: &Args) -> Option<RenderOptions> {
+    a.render.map(|n| RenderOptions {
+        images: n,
+        rings: a.rings,
+        width: a.width,
+        height: a.height,
+        fov_deg: a.fov,
+        supersample: a.supersample,
+        ..RenderOptions::default()
+    })
+}
+
 /// Runs the command.
 pub fn run(a: Args, g: Global) -> Result<()> {
     let opts = options(&a);
     opts.validate()?;
+    let ropts = render_options(&a);
+    if let Some(r) = &ropts {
+        r.validate()?;
+    }
     let stage = Stage::start("synthesizing", g.quiet);
     let plant = synth::generate(&opts)?;
     let gen_s = stage.done();
@@ -109,6 +148,25 @@ pub fn run(a: Args, g: Global) -> Result<()> {
     let stage = Stage::start("writing", g.quiet);
     synth::write_plant(&a.out, &plant)?;
     let write_s = stage.done();
+    let mut render_json = serde_json::Value::Null;
+    if let Some(r) = &ropts {
+        let stage = Stage::start("rendering", g.quiet);
+        let renderer = Renderer::new(&opts, r)?;
+        let rep = write_rendering(&a.out, &renderer)?;
+        stage.done();
+        if !g.quiet && !g.json {
+            println!(
+                "rendered {} images {}x{} ({} triangles) in {:.1} s → {}",
+                rep.images,
+                r.width,
+                r.height,
+                rep.triangles,
+                rep.seconds,
+                a.out.join("images").display()
+            );
+        }
+        render_json = json!(rep);
+    }
     let t = &plant.truth;
     if g.json {
         return super::print_json(&json!({
@@ -119,6 +177,7 @@ pub fn run(a: Args, g: Global) -> Result<()> {
             "stem_height_cm": t.stem_height,
             "plant_height_cm": t.plant_height,
             "seconds": {"generate": gen_s, "write": write_s},
+            "render": render_json,
         }));
     }
     if !g.quiet {

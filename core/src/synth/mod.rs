@@ -63,6 +63,7 @@ mod leaf;
 mod output;
 mod paint;
 mod quad;
+pub mod render;
 mod scene;
 mod species;
 mod stem;
@@ -289,15 +290,15 @@ impl SynthPlant {
 
 /// What a sampled surface is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Kind {
+pub(crate) enum Kind {
     Stem,
     Petiole,
     Leaf(usize),
     Ground,
-    Pot,
+    Pot(PotPart),
 }
 
-struct Part<'a> {
+pub(crate) struct Part<'a> {
     surface: Box<dyn Surface + 'a>,
     kind: Kind,
     area: f64,
@@ -310,6 +311,101 @@ fn mix(seed: u64, tag: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
+}
+
+/// The surfaces of the scene with their kinds and paints, in a fixed order
+/// (stem, cap, petioles, blades, ground, pot outer/inner/rim/soil), drawing
+/// the soil colour and ground waves from `rng` (after [`scene::build`]).
+/// `leaf_areas` gives the blade areas (0 when `None`). Returns the parts, the
+/// ground half size and the ground unevenness amplitude.
+pub(crate) fn scene_parts(
+    opts: &SynthOptions,
+    model: &scene::PlantModel,
+    petioles: &[(usize, stem::Tube)],
+    leaf_areas: Option<&[f64]>,
+    footprint: f64,
+    rng: &mut ChaCha8Rng,
+) -> (Vec<Part<'static>>, Option<f64>, f64) {
+    let stem_paint = Paint::Stem {
+        hsv: model.stem_hsv,
+    };
+    let mut parts: Vec<Part> = Vec::new();
+    let tube = model.stem_tube();
+    parts.push(Part {
+        area: tube.area(),
+        surface: Box::new(tube),
+        kind: Kind::Stem,
+        paint: stem_paint,
+    });
+    let cap = model.stem_cap();
+    parts.push(Part {
+        area: cap.area(),
+        surface: Box::new(cap),
+        kind: Kind::Stem,
+        paint: stem_paint,
+    });
+    for (_, t) in petioles {
+        parts.push(Part {
+            area: t.area(),
+            surface: Box::new(*t),
+            kind: Kind::Petiole,
+            paint: stem_paint,
+        });
+    }
+    for (i, l) in model.leaves.iter().enumerate() {
+        parts.push(Part {
+            area: leaf_areas.map_or(0.0, |a| a[i]),
+            surface: Box::new(l.surface.clone()),
+            kind: Kind::Leaf(i),
+            paint: Paint::Leaf { hsv: l.hsv },
+        });
+    }
+    let soil_hsv = [
+        rng.random_range(22.0..34.0),
+        rng.random_range(0.42..0.6),
+        rng.random_range(0.26..0.42),
+    ];
+    let mut ground_half = None;
+    let ground_amp = (0.1 + 0.005 * footprint).min(0.3);
+    if opts.ground {
+        let mut half = (1.25 * footprint).max(6.0);
+        if let Some(p) = &model.pot {
+            half = half.max(1.6 * p.top_radius);
+        }
+        ground_half = Some(half);
+        let hole = model.pot.map_or(0.0, |p| p.bottom_radius);
+        let g = Ground::new(half, ground_amp, hole, rng);
+        parts.push(Part {
+            area: g.area(),
+            surface: Box::new(g),
+            kind: Kind::Ground,
+            paint: Paint::Soil { hsv: soil_hsv },
+        });
+    }
+    if let Some(pot) = model.pot {
+        for part in [PotPart::Outer, PotPart::Inner, PotPart::Rim, PotPart::Soil] {
+            let s = PotSurface {
+                pot,
+                part,
+                stem_radius: model.r_base,
+            };
+            let paint = if part == PotPart::Soil {
+                Paint::Soil {
+                    hsv: [soil_hsv[0], soil_hsv[1], soil_hsv[2] * 0.8],
+                }
+            } else {
+                scene::pot_paint(&pot)
+            };
+            parts.push(Part {
+                area: s.area(),
+                surface: Box::new(s),
+                kind: Kind::Pot(part),
+                paint,
+            });
+        }
+    }
+
+    (parts, ground_half, ground_amp)
 }
 
 /// Generates a synthetic plant. See the [module docs](self).
@@ -344,84 +440,15 @@ pub fn generate(opts: &SynthOptions) -> Result<SynthPlant> {
     }
 
     // Surfaces to sample.
-    let stem_paint = Paint::Stem {
-        hsv: model.stem_hsv,
-    };
-    let mut parts: Vec<Part> = Vec::new();
-    let tube = model.stem_tube();
-    parts.push(Part {
-        area: tube.area(),
-        surface: Box::new(tube),
-        kind: Kind::Stem,
-        paint: stem_paint,
-    });
-    let cap = model.stem_cap();
-    parts.push(Part {
-        area: cap.area(),
-        surface: Box::new(cap),
-        kind: Kind::Stem,
-        paint: stem_paint,
-    });
-    for (_, t) in &petioles {
-        parts.push(Part {
-            area: t.area(),
-            surface: Box::new(*t),
-            kind: Kind::Petiole,
-            paint: stem_paint,
-        });
-    }
-    for (i, l) in model.leaves.iter().enumerate() {
-        parts.push(Part {
-            area: leaf_geo[i].0,
-            surface: Box::new(l.surface.clone()),
-            kind: Kind::Leaf(i),
-            paint: Paint::Leaf { hsv: l.hsv },
-        });
-    }
-    let soil_hsv = [
-        rng.random_range(22.0..34.0),
-        rng.random_range(0.42..0.6),
-        rng.random_range(0.26..0.42),
-    ];
-    let mut ground_half = None;
-    let ground_amp = (0.1 + 0.005 * footprint).min(0.3);
-    if opts.ground {
-        let mut half = (1.25 * footprint).max(6.0);
-        if let Some(p) = &model.pot {
-            half = half.max(1.6 * p.top_radius);
-        }
-        ground_half = Some(half);
-        let hole = model.pot.map_or(0.0, |p| p.bottom_radius);
-        let g = Ground::new(half, ground_amp, hole, &mut rng);
-        parts.push(Part {
-            area: g.area(),
-            surface: Box::new(g),
-            kind: Kind::Ground,
-            paint: Paint::Soil { hsv: soil_hsv },
-        });
-    }
-    if let Some(pot) = model.pot {
-        for part in [PotPart::Outer, PotPart::Inner, PotPart::Rim, PotPart::Soil] {
-            let s = PotSurface {
-                pot,
-                part,
-                stem_radius: model.r_base,
-            };
-            let paint = if part == PotPart::Soil {
-                Paint::Soil {
-                    hsv: [soil_hsv[0], soil_hsv[1], soil_hsv[2] * 0.8],
-                }
-            } else {
-                scene::pot_paint(&pot)
-            };
-            parts.push(Part {
-                area: s.area(),
-                surface: Box::new(s),
-                kind: Kind::Pot,
-                paint,
-            });
-        }
-    }
+    let leaf_areas: Vec<f64> = leaf_geo.iter().map(|g| g.0).collect();
+    let (parts, ground_half, ground_amp) = scene_parts(
+        opts,
+        &model,
+        &petioles,
+        Some(&leaf_areas),
+        footprint,
+        &mut rng,
+    );
 
     // Density.
     let total_area: f64 = parts.iter().map(|p| p.area).sum();
@@ -524,7 +551,7 @@ pub fn generate(opts: &SynthOptions) -> Result<SynthPlant> {
                 counts.ground += s.len();
                 (ORGAN_BACKGROUND, 0)
             }
-            Kind::Pot => {
+            Kind::Pot(_) => {
                 counts.pot += s.len();
                 (ORGAN_BACKGROUND, 0)
             }
