@@ -14,6 +14,8 @@
 #   RENDER_COLMAP_ARGS     extra arguments for `plantscan synth`
 #                          (default: --species tomato --pot --seed 1)
 #   RENDER_COLMAP_MIN      minimum fraction of registered images (default 0.9)
+#   RENDER_COLMAP_SIFT     extra feature_extractor options, e.g.
+#                          "--SiftExtraction.max_num_features 4096"
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -43,26 +45,31 @@ say "render: $N images ${W}x${H}, $RINGS rings ($SYNTH_ARGS)"
 cargo build --release --locked -q -p plantscan
 rm -rf "$OUT"
 mkdir -p "$OUT"
-t0=$(date +%s.%N)
+TIMEFORMAT='%R s (cpu %U s user + %S s sys)'
+: >"$OUT/times.log"
+# step NAME LOG COMMAND...: runs COMMAND with its output in LOG, appends
+# "NAME: wall (cpu)" to times.log, shows the log's tail on failure.
+step() {
+  local name=$1 log=$2; shift 2
+  say "$name"
+  local t
+  if ! t=$( { time "$@" >"$log" 2>&1; } 2>&1 ); then
+    tail -20 "$log"; echo "$name failed" >&2; exit 1
+  fi
+  echo "$name: $t" >>"$OUT/times.log"
+}
 # shellcheck disable=SC2086
-target/release/plantscan --quiet synth $SYNTH_ARGS --render "$N" --rings "$RINGS" \
-  --width "$W" --height "$H" --out "$OUT"
-t1=$(date +%s.%N)
-
-say "colmap feature_extractor"
-colmap feature_extractor --database_path "$OUT/database.db" --image_path "$OUT/images" \
+step render "$OUT/render.log" target/release/plantscan --quiet synth $SYNTH_ARGS \
+  --render "$N" --rings "$RINGS" --width "$W" --height "$H" --out "$OUT"
+step feature_extractor "$OUT/extract.log" colmap feature_extractor \
+  --database_path "$OUT/database.db" --image_path "$OUT/images" \
   --ImageReader.camera_model PINHOLE --ImageReader.single_camera 1 \
-  --SiftExtraction.use_gpu 0 >"$OUT/extract.log" 2>&1 || { tail -20 "$OUT/extract.log"; exit 1; }
-t2=$(date +%s.%N)
-say "colmap ${MATCHER}_matcher"
-colmap "${MATCHER}_matcher" --database_path "$OUT/database.db" \
-  --SiftMatching.use_gpu 0 >"$OUT/match.log" 2>&1 || { tail -20 "$OUT/match.log"; exit 1; }
-t3=$(date +%s.%N)
-say "colmap mapper"
+  --SiftExtraction.use_gpu 0 ${RENDER_COLMAP_SIFT:-} # (word splitting intended)
+step "${MATCHER}_matcher" "$OUT/match.log" colmap "${MATCHER}_matcher" \
+  --database_path "$OUT/database.db" --SiftMatching.use_gpu 0
 mkdir -p "$OUT/sparse"
-colmap mapper --database_path "$OUT/database.db" --image_path "$OUT/images" \
-  --output_path "$OUT/sparse" >"$OUT/map.log" 2>&1 || { tail -20 "$OUT/map.log"; exit 1; }
-t4=$(date +%s.%N)
+step mapper "$OUT/map.log" colmap mapper --database_path "$OUT/database.db" \
+  --image_path "$OUT/images" --output_path "$OUT/sparse"
 
 # The largest model (the mapper may split the capture into several).
 best=""; best_reg=0; best_pts=0
@@ -75,8 +82,13 @@ for m in "$OUT"/sparse/*/; do
 done
 [ -n "$best" ] && cat "$best/analyzer.log" | grep -E "Cameras|Images|Registered|Points|Observations|Mean" || true
 
-secs() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", b - a }'; }
-echo "render $(secs "$t0" "$t1") s, extract $(secs "$t1" "$t2") s, match $(secs "$t2" "$t3") s, map $(secs "$t3" "$t4") s (load: $(cut -d' ' -f1-3 /proc/loadavg))"
+if [ -n "$best" ] && command -v python3 >/dev/null 2>&1; then
+  mkdir -p "$OUT/txt"
+  colmap model_converter --input_path "$best" --output_path "$OUT/txt" --output_type TXT >/dev/null 2>&1 \
+    && python3 scripts/render_colmap_eval.py "$OUT" || true
+fi
+cat "$OUT/times.log"
+echo "load average: $(cut -d' ' -f1-3 /proc/loadavg)"
 echo "registered $best_reg / $N images, $best_pts points (model ${best:-none})"
 if awk -v r="$best_reg" -v n="$N" -v m="$MIN" 'BEGIN { exit !(r >= m * n) }'; then
   echo "render-colmap: ok"

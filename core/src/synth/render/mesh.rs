@@ -145,7 +145,8 @@ pub(crate) fn build(
                     _ => [110.0, 0.6, 0.45],
                 };
                 let nu = ((g.length / 0.2).ceil() as usize).clamp(16, 500);
-                let nv = ((2.0 * g.half_width / 0.2).ceil() as usize).clamp(8, 80);
+                // Even, so the midrib (v = 0, the fold's crease) is a mesh line.
+                let nv = ((g.half_width / 0.2).ceil() as usize).clamp(4, 40) * 2;
                 let part = MeshPart {
                     kind: SurfaceKind::Leaf(li as u32 + 1),
                     material: Material::Leaf {

@@ -492,8 +492,8 @@ impl Renderer {
                             let idx = (row * ss + sj) * samples.w + col * ss + si;
                             let t = samples.tri[idx];
                             if t == NO_TRI {
-                                for c in 0..3 {
-                                    acc[c] += SKY[c];
+                                for (a, s) in acc.iter_mut().zip(SKY) {
+                                    *a += s;
                                 }
                                 continue;
                             }
@@ -503,12 +503,12 @@ impl Renderer {
                             let mut p = Vector3::zeros();
                             let mut n = Vector3::zeros();
                             let mut tx = [0.0f64; 2];
-                            for k in 0..3 {
-                                let v = tri[k] as usize;
-                                p += mesh.pos[v].coords * wts[k];
-                                n += mesh.nrm[v].cast::<f64>() * wts[k];
-                                tx[0] += mesh.tex[v][0] as f64 * wts[k];
-                                tx[1] += mesh.tex[v][1] as f64 * wts[k];
+                            for (&v, &wt) in tri.iter().zip(&wts) {
+                                let v = v as usize;
+                                p += mesh.pos[v].coords * wt;
+                                n += mesh.nrm[v].cast::<f64>() * wt;
+                                tx[0] += mesh.tex[v][0] as f64 * wt;
+                                tx[1] += mesh.tex[v][1] as f64 * wt;
                             }
                             let mut n = n.try_normalize(1e-12).unwrap_or_else(Vector3::z);
                             if n.dot(&(p - centre)) > 0.0 {
@@ -521,8 +521,8 @@ impl Renderer {
                                 part.material.base()
                             };
                             let shade = 0.38 + 0.62 * n.dot(&light).max(0.0);
-                            for c in 0..3 {
-                                acc[c] += albedo[c] * shade;
+                            for (a, c) in acc.iter_mut().zip(albedo) {
+                                *a += c * shade;
                             }
                             if si == mid && sj == mid {
                                 depth[col] = (samples.depth[idx] as f64 * scale) as f32;
@@ -535,8 +535,8 @@ impl Renderer {
                         }
                     }
                     let k = 1.0 / (ss * ss) as f64;
-                    for c in 0..3 {
-                        rgb[3 * col + c] = srgb8(acc[c] * k);
+                    for (o, a) in rgb[3 * col..3 * col + 3].iter_mut().zip(acc) {
+                        *o = srgb8(a * k);
                     }
                 }
             });

@@ -122,8 +122,8 @@ pub(crate) fn rasterise(mesh: &Mesh, cam: &PinholeCm, ss: usize) -> Samples {
         if behind == 0 {
             poly.extend_from_slice(&verts);
         } else {
-            for k in 0..3 {
-                let (a, b) = (&verts[k], &verts[(k + 1) % 3]);
+            for (k, a) in verts.iter().enumerate() {
+                let b = &verts[(k + 1) % 3];
                 let (ina, inb) = (a.c.z >= NEAR, b.c.z >= NEAR);
                 if ina {
                     poly.push(*a);
