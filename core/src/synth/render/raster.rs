@@ -27,7 +27,7 @@ pub(crate) struct PinholeCm {
 
 impl PinholeCm {
     /// Camera-frame coordinates of a plant-frame point.
-    pub fn to_cam(&self, p: &Point3<f64>) -> Vector3<f64> {
+    pub fn cam_coords(&self, p: &Point3<f64>) -> Vector3<f64> {
         self.r * p.coords + self.t
     }
 }
@@ -75,7 +75,7 @@ pub(crate) fn rasterise(mesh: &Mesh, cam: &PinholeCm, ss: usize) -> Samples {
     };
     let s = ss as f64;
     let (fx, fy, cx, cy) = (cam.fx * s, cam.fy * s, cam.cx * s, cam.cy * s);
-    let cam_pos: Vec<Vector3<f64>> = mesh.pos.iter().map(|p| cam.to_cam(p)).collect();
+    let cam_pos: Vec<Vector3<f64>> = mesh.pos.iter().map(|p| cam.cam_coords(p)).collect();
     let mut poly: Vec<ClipVert> = Vec::with_capacity(4);
     for (ti, tri) in mesh.tris.iter().enumerate() {
         let v = [
