@@ -13,6 +13,7 @@ pub mod cloud;
 pub mod error;
 pub mod geometry;
 pub mod io;
+pub mod mesh;
 pub mod metrics;
 pub mod pipeline;
 pub mod segment;
