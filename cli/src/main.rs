@@ -63,6 +63,8 @@ enum Command {
     Info(commands::info::Args),
     /// Run the whole pipeline on a built-in synthetic plant; no input needed.
     Demo(commands::demo::Args),
+    /// Screened Poisson surface of a cloud (optionally trimmed to the samples).
+    Mesh(commands::mesh::Args),
 }
 
 /// Options shared by every command once parsed.
@@ -110,6 +112,7 @@ fn main() -> ExitCode {
         Command::Measure(a) => commands::measure::run(a, g),
         Command::Info(a) => commands::info::run(a, g),
         Command::Demo(a) => commands::demo::run(a, g),
+        Command::Mesh(a) => commands::mesh::run(a, g),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -634,12 +634,16 @@ fn measure_writes_segmentation_and_traits() {
         for k in ["length", "width", "length_thesis", "width_thesis"] {
             assert!(l[k].as_f64().is_some_and(|v| v > 0.0), "leaf {id} {k}: {l}");
         }
-        assert!(l["area"].is_null());
+        // Area from the trimmed Poisson mesh, or null with a reason.
+        let has_area = l["area"].as_f64().is_some_and(|v| v > 0.0);
+        let reason = l["notes"].to_string().contains("area:");
+        assert!(has_area || (l["area"].is_null() && reason), "leaf {id} area: {l}");
         assert!(l["stipule"].is_array() && l["apex"].is_array());
     }
     let stem = organ.iter().filter(|&&o| o == 1).count() as u64;
     assert_eq!(t["plant"]["stem_points"].as_u64().unwrap(), stem);
     assert!(t["plant"]["plant_height"].as_f64().unwrap() > 0.0);
+    assert!(t["plant"]["leaf_area"].as_f64().is_some_and(|v| v > 0.0));
 
     // traits.csv: header with units, one plant row, one row per leaf.
     let csv = std::fs::read_to_string(out.join("traits.csv")).unwrap();

@@ -1,6 +1,7 @@
 //! plantscan integration tests: one binary, one module per area.
 mod clean;
 mod io;
+mod mesh;
 mod segment_auto;
 mod segment_baselines;
 mod synth;

@@ -85,7 +85,17 @@ pub struct Args {
     /// Write ASCII PLY instead of binary.
     #[arg(long)]
     pub ascii: bool,
+    /// Also write DIR/leaves.ply: the trimmed Poisson mesh of every leaf
+    /// (per-face int `leaf`).
+    #[arg(long)]
+    pub meshes: bool,
+    /// Skip the leaf-area stage (area stays null).
+    #[arg(long, conflicts_with = "meshes")]
+    pub no_area: bool,
 }
+
+/// File name of the leaf meshes in the output folder.
+pub const LEAVES_PLY: &str = "leaves.ply";
 
 /// Centimetres per model unit from `--scale` / `--units` (`None` = model
 /// units); a non-finite or non-positive scale is an option error.
@@ -132,6 +142,49 @@ pub fn measure_segmented(
             .push("no up axis from the pipeline: +z assumed".into());
     }
     Ok(t)
+}
+
+/// Fills `area` per leaf and `plant.leaf_area` (cm² when the scale is
+/// known) from trimmed screened Poisson meshes of the leaves
+/// (`plantscan_core::mesh::area`); leaves without an area get the reason in
+/// their notes, disagreeing estimators a note too. Returns all leaf meshes
+/// (model units) as one mesh with a per-face `leaf`.
+pub fn fill_leaf_areas(
+    t: &mut PlantTraits,
+    cloud: &PointCloud,
+    r: &PipelineResult,
+    keep_meshes: bool,
+) -> Result<plantscan_core::Mesh, Error> {
+    use plantscan_core::mesh::{combine_leaf_meshes, leaf_areas, plant_leaf_area, AreaOptions};
+    let seg = &r.segmentation;
+    let (mut pos, mut leaf) = (Vec::new(), Vec::new());
+    for (i, p) in cloud.positions.iter().enumerate() {
+        if seg.organ[i] == ORGAN_LEAF && seg.leaf[i] >= 1 && p.iter().all(|c| c.is_finite()) {
+            pos.push(*p);
+            leaf.push(seg.leaf[i]);
+        }
+    }
+    let opts = AreaOptions {
+        keep_meshes,
+        ..Default::default()
+    };
+    let up = Vector3::from(t.up);
+    let areas = leaf_areas(&pos, &leaf, up, &opts)?;
+    let s2 = t.scale_cm_per_unit.map_or(1.0, |s| s * s);
+    for la in &areas {
+        if let Some(l) = t.leaves.iter_mut().find(|l| l.id == la.id) {
+            l.area = la.area.map(|a| a * s2);
+            if let Some(reason) = &la.reason {
+                l.notes.push(format!("area: {reason}"));
+            }
+        }
+    }
+    t.plant.leaf_area = plant_leaf_area(&areas).map(|a| a * s2);
+    let parts: Vec<(u32, &plantscan_core::Mesh)> = areas
+        .iter()
+        .filter_map(|la| la.mesh.as_ref().map(|m| (la.id, m)))
+        .collect();
+    Ok(combine_leaf_meshes(&parts))
 }
 
 fn num(v: Option<f64>) -> String {
@@ -286,14 +339,24 @@ pub fn run(a: Args, g: Global) -> Result<()> {
             &a.out.join(segment::JSON_NAME),
             &tj,
             &tc,
+            &a.out.join(LEAVES_PLY),
         ],
     )?;
     let s = segment::read_and_segment(&a.cloud, &opts, g)?;
 
     let stage = Stage::start("measuring traits", g.quiet);
-    let t = measure_segmented(&s.cloud, &s.result, scale)
+    let mut t = measure_segmented(&s.cloud, &s.result, scale)
         .with_context(|| a.cloud.display().to_string())?;
     stage.done();
+    let leaf_meshes = if a.no_area {
+        None
+    } else {
+        let stage = Stage::start("leaf areas", g.quiet);
+        let m = fill_leaf_areas(&mut t, &s.cloud, &s.result, a.meshes)
+            .with_context(|| a.cloud.display().to_string())?;
+        stage.done();
+        Some(m)
+    };
 
     segment::write_segment_outputs(&a.cloud, &a.out, a.ascii, "measure", &opts, &s, g)?;
     let protect = [a.cloud.clone()];
@@ -304,6 +367,18 @@ pub fn run(a: Args, g: Global) -> Result<()> {
     })?;
     let csv = traits_csv(&t);
     io::write_atomic(&tc, &protect, |w| w.write_all(csv.as_bytes()))?;
+    if let (true, Some(m)) = (a.meshes, &leaf_meshes) {
+        let wo = io::WriteOptions {
+            encoding: if a.ascii {
+                io::PlyEncoding::Ascii
+            } else {
+                io::PlyEncoding::default()
+            },
+            protect: protect.to_vec(),
+            comments: vec!["plantscan measure: trimmed screened Poisson leaf meshes".into()],
+        };
+        io::write_ply_mesh(&a.out.join(LEAVES_PLY), m, &wo)?;
+    }
 
     if g.json {
         return super::print_text(&text);

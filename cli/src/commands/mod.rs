@@ -4,6 +4,7 @@ pub mod clean;
 pub mod demo;
 pub mod info;
 pub mod measure;
+pub mod mesh;
 pub mod segment;
 pub mod synth;
 

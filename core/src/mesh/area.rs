@@ -28,7 +28,7 @@ use crate::spatial::SpatialIndex;
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct AreaOptions {
     /// Octree depth; `None` = from the leaf's extent and spacing (finest
-    /// cell ≈ `cell_spacing ×` the median spacing, depth 4..=9).
+    /// cell ≈ `cell_spacing ×` the median spacing, depth 4..=8).
     pub depth: Option<u32>,
     /// Finest cell edge in median spacings when `depth` is automatic.
     /// Default 1.0.
@@ -44,8 +44,9 @@ pub struct AreaOptions {
     /// Relative difference between the two estimates above which a leaf is
     /// flagged. Default 0.15.
     pub disagree: f64,
-    /// Longest edge of the cross-check triangulation, in median spacings.
-    /// Default 4.
+    /// Longest edge of the cross-check triangulation, in median
+    /// nearest-neighbour spacings (random sampling has Delaunay edges of
+    /// several spacings). Default 8.
     pub alpha: f64,
     /// Keep the trimmed meshes in the result. Default false.
     pub keep_meshes: bool,
@@ -61,7 +62,7 @@ impl Default for AreaOptions {
             trim: TrimOptions::default(),
             min_points: 20,
             disagree: 0.15,
-            alpha: 4.0,
+            alpha: 8.0,
             keep_meshes: false,
         }
     }
@@ -186,7 +187,7 @@ pub fn leaf_area(
     }
     let spacing = median_spacing(&index);
     // Cross-check first (independent of the mesh).
-    let check = local_delaunay_area(&pts, &index, opts.k, opts.alpha * spacing);
+    let check = local_delaunay_area(&pts, &index, 32, opts.alpha * spacing);
     out.check = (check > 0.0).then_some(check);
     // Depth from extent / spacing.
     let (lo, hi) = pts.iter().fold(
@@ -199,7 +200,7 @@ pub fn leaf_area(
     let extent = (hi - lo).max();
     let depth = opts.depth.unwrap_or_else(|| {
         let cells = extent * opts.poisson.scale / (opts.cell_spacing * spacing.max(1e-300));
-        (cells.max(1.0).log2().ceil() as u32).clamp(4, 9)
+        (cells.max(1.0).log2().ceil() as u32).clamp(4, 8)
     });
     out.depth = Some(depth);
     let nopt = NormalOptions {
@@ -216,7 +217,7 @@ pub fn leaf_area(
     let pm = reconstruct(&oc, &popt)?;
     out.untrimmed = Some(pm.mesh.area());
     let (tm, tr) = trim(&pm.mesh, &pm.density, &opts.trim)?;
-    if !(tr.area > 0.0) {
+    if tr.area.is_nan() || tr.area <= 0.0 {
         out.reason = Some("no surface left after trimming".into());
         return Ok(out);
     }
@@ -281,14 +282,16 @@ pub fn plant_leaf_area(leaves: &[LeafArea]) -> Option<f64> {
 }
 
 /// Local tangent-plane Delaunay area (see the module docs): independent of
-/// the Poisson mesh. `alpha` = longest kept edge (model units).
+/// the Poisson mesh. `alpha` = longest kept edge (model units); `k`
+/// neighbours per point (clamped to 6..=48; fewer than ~24 miss natural
+/// neighbours of randomly sampled points and undercount).
 pub fn local_delaunay_area(
     points: &[Point3<f64>],
     index: &SpatialIndex,
     k: usize,
     alpha: f64,
 ) -> f64 {
-    let k = k.clamp(6, 32);
+    let k = k.clamp(6, 48);
     let parts: Vec<f64> = index.map_knn(k, |i, nb| {
         if nb.len() < 3 {
             return 0.0;
@@ -393,7 +396,7 @@ mod tests {
     fn local_delaunay_area_of_a_square() {
         let pts = square(60, 6.0);
         let idx = SpatialIndex::new(&pts);
-        let a = local_delaunay_area(&pts, &idx, 12, 0.4);
+        let a = local_delaunay_area(&pts, &idx, 32, 0.4);
         // Hull of the samples is about one spacing smaller than the square.
         assert!(a > 0.9 * 36.0 && a < 36.0, "{a}");
     }

@@ -40,6 +40,9 @@
 //!   → 0 on the closure far from the samples) — the input of
 //!   [`super::trim`].
 
+// Index loops over fixed-size stencils read clearer than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 use std::collections::BTreeMap;
 use std::time::Instant;
 
@@ -946,7 +949,7 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
                         if c % 2 == 0 {
                             [((c / 2) as i64, 1.0), (0, 0.0)]
                         } else {
-                            [(((c - 1) / 2) as i64, 0.5), (((c + 1) / 2) as i64, 0.5)]
+                            [(((c - 1) / 2) as i64, 0.5), (c.div_ceil(2) as i64, 0.5)]
                         }
                     };
                     let (bx, by, bz) = (br(c[0]), br(c[1]), br(c[2]));

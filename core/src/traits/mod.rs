@@ -217,6 +217,9 @@ pub struct PlantSummary {
     pub top_above_ground: Option<f64>,
     /// Number of leaves (distinct leaf ids with points).
     pub leaf_count: usize,
+    /// Sum of the leaves' one-sided areas (filled by the area stage,
+    /// `crate::mesh::area`; `None` here).
+    pub leaf_area: Option<f64>,
     /// Number of leaves flagged `partial`.
     pub partial_leaves: usize,
     /// Id of the leaf with the highest attachment.
@@ -532,6 +535,7 @@ pub fn measure(input: &TraitsInput, opts: &TraitsOptions) -> Result<PlantTraits>
         plant_height: Some((top_h - base_h).max(0.0) * sc),
         top_above_ground: top_above_ground.map(|v| v * sc),
         leaf_count: leaves.len(),
+        leaf_area: None,
         partial_leaves: leaves.iter().filter(|l| l.partial).count(),
         highest_leaf: highest.map(|h| h.1),
         stem_base: base.as_ref().map(arr),
