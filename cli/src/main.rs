@@ -67,6 +67,8 @@ enum Command {
     Batch(commands::batch::Args),
     /// COLMAP/VisualSFM workspace → traits; `convert` and `analyze` models.
     Colmap(commands::colmap::Args),
+    /// Screened Poisson surface of a cloud (optionally trimmed to the samples).
+    Mesh(commands::mesh::Args),
 }
 
 /// Options shared by every command once parsed.
@@ -116,6 +118,7 @@ fn main() -> ExitCode {
         Command::Demo(a) => commands::demo::run(a, g),
         Command::Batch(a) => commands::batch::run(a, g),
         Command::Colmap(a) => commands::colmap::run(a, g),
+        Command::Mesh(a) => commands::mesh::run(a, g),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -56,7 +56,8 @@ def plants(tmp_path_factory) -> dict:
             "--seed", str(seed),
             "--out", str(d),
         )
-        run_cli("measure", str(d / "plant.ply"), "--out", str(d / "m"), "--scale", "1")
+        # Leaf areas are not in the MeshLab filters yet.
+        run_cli("measure", str(d / "plant.ply"), "--out", str(d / "m"), "--scale", "1", "--no-area")
         run_cli("segment", str(d / "plant.ply"), "--out", str(d / "s"))
         out[species] = {
             "ply": d / "plant.ply",

@@ -95,7 +95,8 @@ def test_segment_methods_and_options():
 @pytest.mark.parametrize("extra", [[], ["--units", "mm"], ["--scale", "0.5", "--up", "0,0,1"]])
 def test_measure_equals_cli(plant_files, cli, tmp_path, untimed, extra):
     f = plant_files["maize"]
-    cli("-q", "measure", f, "--out", tmp_path, *extra)
+    # Leaf areas (screened Poisson) are not in the Python module yet.
+    cli("-q", "measure", f, "--out", tmp_path, "--no-area", *extra)
     want = json.loads((tmp_path / "traits.json").read_text())
     kw = {}
     if "--units" in extra:

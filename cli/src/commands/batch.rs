@@ -324,6 +324,8 @@ fn measure_one(item: &Item, dir: &Path, a: &Args) -> Result<Value> {
                 up: a.up,
                 no_clean: a.no_clean,
                 method: a.method,
+                meshes: false,
+                no_area: false,
                 ascii: a.ascii,
             };
             let quiet = Global {
@@ -553,6 +555,8 @@ pub fn run(a: Args, g: Global) -> Result<()> {
         up: None,
         no_clean: false,
         method: a.method,
+        meshes: false,
+        no_area: false,
         ascii: false,
     })?;
     if a.jobs == Some(0) {

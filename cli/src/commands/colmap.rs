@@ -357,6 +357,8 @@ pub fn run(a: Args, g: Global) -> Result<()> {
         up,
         no_clean: a.no_clean,
         method: a.method,
+        meshes: false,
+        no_area: false,
         ascii: a.ascii,
     };
     let opts = segment::options(&measure::segment_args(&ma))?;
@@ -374,6 +376,7 @@ pub fn run(a: Args, g: Global) -> Result<()> {
         &opts,
         &s,
         scale.cm_per_unit,
+        Some(false),
         g,
     )?;
     let report = json!({

@@ -6,10 +6,13 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use nalgebra::Vector3;
 use plantscan_core::io;
+use plantscan_core::pipeline::PipelineResult;
 use plantscan_core::report;
+use plantscan_core::segment::ORGAN_LEAF;
 use plantscan_core::traits::PlantTraits;
-use plantscan_core::Error;
+use plantscan_core::{Error, PointCloud};
 
 use super::segment::{self, MethodName};
 use crate::progress::Stage;
@@ -83,7 +86,17 @@ pub struct Args {
     /// Write ASCII PLY instead of binary.
     #[arg(long)]
     pub ascii: bool,
+    /// Also write DIR/leaves.ply: the trimmed Poisson mesh of every leaf
+    /// (per-face int `leaf`).
+    #[arg(long)]
+    pub meshes: bool,
+    /// Skip the leaf-area stage (area stays null).
+    #[arg(long, conflicts_with = "meshes")]
+    pub no_area: bool,
 }
+
+/// File name of the leaf meshes in the output folder.
+pub const LEAVES_PLY: &str = "leaves.ply";
 
 /// Centimetres per model unit from `--scale` / `--units` (`None` = model
 /// units); a non-finite or non-positive scale is an option error.
@@ -96,6 +109,49 @@ pub fn scale(a: &Args) -> Result<Option<f64>, Error> {
 }
 
 pub use plantscan_core::report::{measure_segmented, traits_csv};
+
+/// Fills `area` per leaf and `plant.leaf_area` (cm² when the scale is
+/// known) from trimmed screened Poisson meshes of the leaves
+/// (`plantscan_core::mesh::area`); leaves without an area get the reason in
+/// their notes, disagreeing estimators a note too. Returns all leaf meshes
+/// (model units) as one mesh with a per-face `leaf`.
+pub fn fill_leaf_areas(
+    t: &mut PlantTraits,
+    cloud: &PointCloud,
+    r: &PipelineResult,
+    keep_meshes: bool,
+) -> Result<plantscan_core::Mesh, Error> {
+    use plantscan_core::mesh::{combine_leaf_meshes, leaf_areas, plant_leaf_area, AreaOptions};
+    let seg = &r.segmentation;
+    let (mut pos, mut leaf) = (Vec::new(), Vec::new());
+    for (i, p) in cloud.positions.iter().enumerate() {
+        if seg.organ[i] == ORGAN_LEAF && seg.leaf[i] >= 1 && p.iter().all(|c| c.is_finite()) {
+            pos.push(*p);
+            leaf.push(seg.leaf[i]);
+        }
+    }
+    let opts = AreaOptions {
+        keep_meshes,
+        ..Default::default()
+    };
+    let up = Vector3::from(t.up);
+    let areas = leaf_areas(&pos, &leaf, up, &opts)?;
+    let s2 = t.scale_cm_per_unit.map_or(1.0, |s| s * s);
+    for la in &areas {
+        if let Some(l) = t.leaves.iter_mut().find(|l| l.id == la.id) {
+            l.area = la.area.map(|a| a * s2);
+            if let Some(reason) = &la.reason {
+                l.notes.push(format!("area: {reason}"));
+            }
+        }
+    }
+    t.plant.leaf_area = plant_leaf_area(&areas).map(|a| a * s2);
+    let parts: Vec<(u32, &plantscan_core::Mesh)> = areas
+        .iter()
+        .filter_map(|la| la.mesh.as_ref().map(|m| (la.id, m)))
+        .collect();
+    Ok(combine_leaf_meshes(&parts))
+}
 
 fn cell(v: Option<f64>) -> String {
     v.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into())
@@ -152,14 +208,19 @@ pub fn measure_into(a: &Args, g: Global) -> Result<Measured> {
     let scale = scale(a)?;
     let sa = segment_args(a);
     let opts = segment::options(&sa)?;
-    let outs = output_paths(&a.out);
+    let mut outs = output_paths(&a.out).to_vec();
+    if a.meshes {
+        outs.push(a.out.join(LEAVES_PLY));
+    }
     segment::check_outputs(
         &a.cloud,
         &outs.iter().map(PathBuf::as_path).collect::<Vec<_>>(),
     )?;
     let s = segment::read_and_segment(&a.cloud, &opts, g)?;
-    let (traits, json) =
-        measure_and_write(&a.cloud, &a.out, a.ascii, "measure", &opts, &s, scale, g)?;
+    let area = (!a.no_area).then_some(a.meshes);
+    let (traits, json) = measure_and_write(
+        &a.cloud, &a.out, a.ascii, "measure", &opts, &s, scale, area, g,
+    )?;
     Ok(Measured {
         traits,
         json,
@@ -203,8 +264,9 @@ pub fn output_paths(dir: &Path) -> [PathBuf; 4] {
 
 /// Measures the traits of a segmented cloud and writes the `segment`
 /// outputs plus `traits.json` / `traits.csv` into `out`, never over
-/// `input`; returns the traits and the traits document's text. Shared by
-/// `measure` and `colmap`.
+/// `input`; returns the traits and the traits document's text. `area`:
+/// `None` skips the leaf areas, `Some(meshes)` fills them and with `true`
+/// also writes `leaves.ply`. Shared by `measure`, `batch` and `colmap`.
 #[allow(clippy::too_many_arguments)]
 pub fn measure_and_write(
     input: &Path,
@@ -214,12 +276,22 @@ pub fn measure_and_write(
     opts: &plantscan_core::pipeline::SegmentPipelineOptions,
     s: &segment::Segmented,
     scale: Option<f64>,
+    area: Option<bool>,
     g: Global,
 ) -> Result<(PlantTraits, String)> {
     let stage = Stage::start("measuring traits", g.quiet);
-    let t = measure_segmented(&s.cloud, &s.result, scale)
+    let mut t = measure_segmented(&s.cloud, &s.result, scale)
         .with_context(|| input.display().to_string())?;
     stage.done();
+    let leaf_meshes = if let Some(meshes) = area {
+        let stage = Stage::start("leaf areas", g.quiet);
+        let m = fill_leaf_areas(&mut t, &s.cloud, &s.result, meshes)
+            .with_context(|| input.display().to_string())?;
+        stage.done();
+        Some(m)
+    } else {
+        None
+    };
 
     segment::write_segment_outputs(input, out, ascii, command, opts, s, g)?;
     let [_, _, tj, tc] = output_paths(out);
@@ -231,6 +303,20 @@ pub fn measure_and_write(
     })?;
     let csv = traits_csv(&t);
     io::write_atomic(&tc, &protect, |w| w.write_all(csv.as_bytes()))?;
+    if let (Some(true), Some(m)) = (area, &leaf_meshes) {
+        let wo = io::WriteOptions {
+            encoding: if ascii {
+                io::PlyEncoding::Ascii
+            } else {
+                io::PlyEncoding::default()
+            },
+            protect: protect.to_vec(),
+            comments: vec![format!(
+                "plantscan {command}: trimmed screened Poisson leaf meshes"
+            )],
+        };
+        io::write_ply_mesh(&out.join(LEAVES_PLY), m, &wo)?;
+    }
     Ok((t, text))
 }
 

@@ -6,6 +6,7 @@ pub mod colmap;
 pub mod demo;
 pub mod info;
 pub mod measure;
+pub mod mesh;
 pub mod segment;
 pub mod synth;
 
