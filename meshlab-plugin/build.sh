@@ -26,6 +26,8 @@ esac
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/.." && pwd)"
 target="$root/target"
+# Cargo's outputs (the static library, cxx headers) follow CARGO_TARGET_DIR.
+cargo_target="${CARGO_TARGET_DIR:-$target}"
 src_dir="$target/meshlab-src"
 profile="${PLANTSCAN_PROFILE:-release}"
 started=$SECONDS
@@ -142,7 +144,7 @@ log "cargo build -p plantscan-meshlab ($profile)"
 (cd "$root" && cargo build -q --locked -p plantscan-meshlab -p plantscan --profile "$profile")
 prof_dir="$profile"
 [ "$profile" = dev ] && prof_dir=debug
-rust_lib="$target/$prof_dir/libplantscan_meshlab.a"
+rust_lib="$cargo_target/$prof_dir/libplantscan_meshlab.a"
 
 # --- the plugin ---------------------------------------------------------------------
 build="$target/meshlab/build-$variant"
@@ -150,7 +152,7 @@ log "cmake ($build)"
 cmake -S "$here" -B "$build" -DCMAKE_BUILD_TYPE=Release \
 	-DPLANTSCAN_VARIANT="$variant" -DMESHLAB_SRC="$ml_tree" -DMESHLAB_LIBDIR="$ml_libdir" \
 	-DPLANTSCAN_QT_LIBDIR="$qt_libdir" -DPLANTSCAN_RUST_LIB="$rust_lib" \
-	-DPLANTSCAN_CXXBRIDGE="$target/cxxbridge" >/dev/null
+	-DPLANTSCAN_CXXBRIDGE="$cargo_target/cxxbridge" >/dev/null
 cmake --build "$build" -j "$(nproc)" -- --no-print-directory >&2
 out="$target/meshlab/$variant"
 mkdir -p "$out"

@@ -16,7 +16,7 @@ profile="${PLANTSCAN_PROFILE:-release}"
 cargo build -q --locked -p plantscan --profile "$profile"
 prof_dir="$profile"
 [ "$profile" = dev ] && prof_dir=debug
-export PLANTSCAN_BIN="$root/target/$prof_dir/plantscan" PLANTSCAN_PROFILE="$profile"
+export PLANTSCAN_BIN="${CARGO_TARGET_DIR:-$root/target}/$prof_dir/plantscan" PLANTSCAN_PROFILE="$profile"
 for v in $variants; do
 	t=$SECONDS
 	plugin="$(meshlab-plugin/build.sh "$v")"

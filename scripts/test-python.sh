@@ -36,4 +36,4 @@ pip=("$venv/bin/pip" install -q --disable-pip-version-check)
 (cd "$venv" && bin/python -c 'import plantscan, plantscan.dask, plantscan.interop; print("import plantscan", plantscan.__version__, "ok")')
 
 say "python: pytest"
-PLANTSCAN_BIN="$PWD/target/release/plantscan" "$venv/bin/pytest" -q -p no:cacheprovider python/tests
+PLANTSCAN_BIN="${CARGO_TARGET_DIR:-$PWD/target}/release/plantscan" "$venv/bin/pytest" -q -p no:cacheprovider python/tests

@@ -164,6 +164,43 @@ pub fn measure_segmented(
     Ok(t)
 }
 
+fn cell(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into())
+}
+
+/// The short trait table printed by `plantscan measure` and logged by the
+/// MeshLab traits filter.
+pub fn trait_table(t: &PlantTraits) -> String {
+    let mut s = String::new();
+    let p = &t.plant;
+    let _ = writeln!(
+        s,
+        "plant: {} leaves, stem height {}, plant height {} ({})",
+        p.leaf_count,
+        cell(p.stem_height),
+        cell(p.plant_height),
+        t.units
+    );
+    let _ = writeln!(
+        s,
+        "  {:>4} {:>9} {:>9} {:>9} {:>9}  partial",
+        "leaf", "length", "width", "len_th", "wid_th"
+    );
+    for l in &t.leaves {
+        let _ = writeln!(
+            s,
+            "  {:>4} {:>9} {:>9} {:>9} {:>9}  {}",
+            l.id,
+            cell(l.length),
+            cell(l.width),
+            cell(l.length_thesis),
+            cell(l.width_thesis),
+            if l.partial { "yes" } else { "" }
+        );
+    }
+    s.trim_end().to_string()
+}
+
 fn xyz(v: &Vector3<f64>) -> [f64; 3] {
     [v.x, v.y, v.z]
 }

@@ -29,8 +29,7 @@ use plantscan_core::segment::auto::AutoOptions;
 use plantscan_core::segment::dbscan::DbscanOptions;
 use plantscan_core::segment::euclidean::EuclideanOptions;
 use plantscan_core::segment::kmeans::KmeansOptions;
-use plantscan_core::segment::{organ_leaf_color, ORGAN_LEAF, ORGAN_STEM};
-use plantscan_core::traits::{self, PlantTraits, TraitsInput, TraitsOptions};
+use plantscan_core::segment::organ_leaf_color;
 use plantscan_core::{Error, PointCloud};
 
 pub use ffi::{CleanParams, CleanResult, SegmentParams, SegmentResult, TraitsResult};
@@ -463,74 +462,9 @@ pub fn segment_flat(
     })
 }
 
-/// Traits of a segmented cloud, exactly as `plantscan measure` computes
-/// them (`measure_segmented` in `cli/src/commands/measure.rs`): the finite
-/// stem and leaf points with their labels, the pipeline's up axis (`+z`
-/// when it has none), its leaf hints and the cleaner's ground plane.
-pub fn measure_segmented(
-    cloud: &PointCloud,
-    r: &PipelineResult,
-    scale_cm_per_unit: Option<f64>,
-) -> Result<PlantTraits, Error> {
-    let seg = &r.segmentation;
-    let (mut pos, mut organ, mut leaf) = (Vec::new(), Vec::new(), Vec::new());
-    for (i, p) in cloud.positions.iter().enumerate() {
-        let o = seg.organ[i];
-        let finite = p.iter().all(|c| c.is_finite());
-        if finite && (o == ORGAN_STEM || o == ORGAN_LEAF) {
-            pos.push(*p);
-            organ.push(o);
-            leaf.push(seg.leaf[i]);
-        }
-    }
-    let mut input = TraitsInput::new(&pos, &organ, &leaf, r.up.unwrap_or_else(Vector3::z));
-    input.leaf_info = Some(&seg.leaves);
-    input.ground = r.clean_report.as_ref().and_then(|c| c.ground);
-    input.scale_cm_per_unit = scale_cm_per_unit;
-    let mut t = traits::measure(&input, &TraitsOptions::default())?;
-    if r.up.is_none() {
-        t.method
-            .notes
-            .push("no up axis from the pipeline: +z assumed".into());
-    }
-    Ok(t)
-}
-
-fn cell(v: Option<f64>) -> String {
-    v.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into())
-}
-
-/// The trait table (the layout `plantscan measure` prints).
-pub fn trait_table(t: &PlantTraits) -> String {
-    let mut s = String::new();
-    let p = &t.plant;
-    let _ = writeln!(
-        s,
-        "plant: {} leaves, stem height {}, plant height {} ({})",
-        p.leaf_count,
-        cell(p.stem_height),
-        cell(p.plant_height),
-        t.units
-    );
-    let _ = writeln!(
-        s,
-        "  {:>4} {:>9} {:>9} {:>9} {:>9}  partial",
-        "leaf", "length", "width", "area", "len_th"
-    );
-    for l in &t.leaves {
-        let _ = writeln!(
-            s,
-            "  {:>4} {:>9} {:>9} {:>9} {:>9}  {}",
-            l.id,
-            cell(l.length),
-            cell(l.width),
-            cell(l.area),
-            cell(l.length_thesis),
-            if l.partial { "yes" } else { "" }
-        );
-    }
-    s.trim_end().to_string()
-}
+/// Traits of a segmented cloud and their table, exactly as `plantscan
+/// measure` computes and prints them (one implementation, in the core).
+pub use plantscan_core::report::{measure_segmented, trait_table};
 
 /// Segments then measures a cloud given as flat arrays; `scale` is cm per
 /// model unit (0 = lengths in model units).

@@ -2,7 +2,6 @@
 //! and report of `plantscan segment` plus `traits.json` / `traits.csv`
 //! (`docs/traits.md`).
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
@@ -108,7 +107,7 @@ pub fn scale(a: &Args) -> Result<Option<f64>, Error> {
     }
 }
 
-pub use plantscan_core::report::{measure_segmented, traits_csv};
+pub use plantscan_core::report::{measure_segmented, trait_table, traits_csv};
 
 /// Fills `area` per leaf and `plant.leaf_area` (cm² when the scale is
 /// known) from trimmed screened Poisson meshes of the leaves
@@ -151,42 +150,6 @@ pub fn fill_leaf_areas(
         .filter_map(|la| la.mesh.as_ref().map(|m| (la.id, m)))
         .collect();
     Ok(combine_leaf_meshes(&parts))
-}
-
-fn cell(v: Option<f64>) -> String {
-    v.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into())
-}
-
-/// The short trait table printed by `measure` (and `demo`).
-pub fn trait_table(t: &PlantTraits) -> String {
-    let mut s = String::new();
-    let p = &t.plant;
-    let _ = writeln!(
-        s,
-        "plant: {} leaves, stem height {}, plant height {} ({})",
-        p.leaf_count,
-        cell(p.stem_height),
-        cell(p.plant_height),
-        t.units
-    );
-    let _ = writeln!(
-        s,
-        "  {:>4} {:>9} {:>9} {:>9} {:>9}  partial",
-        "leaf", "length", "width", "len_th", "wid_th"
-    );
-    for l in &t.leaves {
-        let _ = writeln!(
-            s,
-            "  {:>4} {:>9} {:>9} {:>9} {:>9}  {}",
-            l.id,
-            cell(l.length),
-            cell(l.width),
-            cell(l.length_thesis),
-            cell(l.width_thesis),
-            if l.partial { "yes" } else { "" }
-        );
-    }
-    s.trim_end().to_string()
 }
 
 /// What [`measure_into`] produced.
