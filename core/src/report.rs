@@ -1,6 +1,7 @@
 //! What every front end reports, in one place: the pipeline options named
 //! as the user spells them ([`pipeline_options`]), traits of a segmented
-//! cloud ([`measure_segmented`]), the `segmentation.json` document
+//! cloud ([`measure_segmented`]), leaf areas and meshes
+//! ([`fill_leaf_areas`]), the `segmentation.json` document
 //! ([`segmentation_json`]) and the `traits.csv` table ([`traits_csv`]).
 //!
 //! `plantscan measure`, `plantscan batch` and the Python bindings call these
@@ -14,7 +15,7 @@ use nalgebra::Vector3;
 use serde_json::{json, Value};
 
 use crate::clean::CleanOptions;
-use crate::cloud::PointCloud;
+use crate::cloud::{Mesh, PointCloud};
 use crate::error::{Error, Result};
 use crate::io::ReadReport;
 use crate::pipeline::{Method, PipelineResult, SegmentPipelineOptions};
@@ -162,6 +163,51 @@ pub fn measure_segmented(
             .push("no up axis from the pipeline: +z assumed".into());
     }
     Ok(t)
+}
+
+/// Fills `area` per leaf and `plant.leaf_area` (cm² when the scale is
+/// known) from trimmed screened Poisson meshes of the leaves
+/// (`plantscan_core::mesh::area`); leaves without an area get the reason in
+/// their notes, disagreeing estimators a note too. Returns all leaf meshes
+/// (model units) as one mesh with a per-face `leaf` (empty unless
+/// `keep_meshes`). `plantscan measure`, batch, colmap, Python and the
+/// MeshLab traits filter all fill areas through this function.
+pub fn fill_leaf_areas(
+    t: &mut PlantTraits,
+    cloud: &PointCloud,
+    r: &PipelineResult,
+    keep_meshes: bool,
+) -> Result<Mesh> {
+    use crate::mesh::{combine_leaf_meshes, leaf_areas, plant_leaf_area, AreaOptions};
+    let seg = &r.segmentation;
+    let (mut pos, mut leaf) = (Vec::new(), Vec::new());
+    for (i, p) in cloud.positions.iter().enumerate() {
+        if seg.organ[i] == ORGAN_LEAF && seg.leaf[i] >= 1 && p.iter().all(|c| c.is_finite()) {
+            pos.push(*p);
+            leaf.push(seg.leaf[i]);
+        }
+    }
+    let opts = AreaOptions {
+        keep_meshes,
+        ..Default::default()
+    };
+    let up = Vector3::from(t.up);
+    let areas = leaf_areas(&pos, &leaf, up, &opts)?;
+    let s2 = t.scale_cm_per_unit.map_or(1.0, |s| s * s);
+    for la in &areas {
+        if let Some(l) = t.leaves.iter_mut().find(|l| l.id == la.id) {
+            l.area = la.area.map(|a| a * s2);
+            if let Some(reason) = &la.reason {
+                l.notes.push(format!("area: {reason}"));
+            }
+        }
+    }
+    t.plant.leaf_area = plant_leaf_area(&areas).map(|a| a * s2);
+    let parts: Vec<(u32, &Mesh)> = areas
+        .iter()
+        .filter_map(|la| la.mesh.as_ref().map(|m| (la.id, m)))
+        .collect();
+    Ok(combine_leaf_meshes(&parts))
 }
 
 fn cell(v: Option<f64>) -> String {

@@ -5,13 +5,10 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use nalgebra::Vector3;
 use plantscan_core::io;
-use plantscan_core::pipeline::PipelineResult;
 use plantscan_core::report;
-use plantscan_core::segment::ORGAN_LEAF;
 use plantscan_core::traits::PlantTraits;
-use plantscan_core::{Error, PointCloud};
+use plantscan_core::Error;
 
 use super::segment::{self, MethodName};
 use crate::progress::Stage;
@@ -107,50 +104,7 @@ pub fn scale(a: &Args) -> Result<Option<f64>, Error> {
     }
 }
 
-pub use plantscan_core::report::{measure_segmented, trait_table, traits_csv};
-
-/// Fills `area` per leaf and `plant.leaf_area` (cm² when the scale is
-/// known) from trimmed screened Poisson meshes of the leaves
-/// (`plantscan_core::mesh::area`); leaves without an area get the reason in
-/// their notes, disagreeing estimators a note too. Returns all leaf meshes
-/// (model units) as one mesh with a per-face `leaf`.
-pub fn fill_leaf_areas(
-    t: &mut PlantTraits,
-    cloud: &PointCloud,
-    r: &PipelineResult,
-    keep_meshes: bool,
-) -> Result<plantscan_core::Mesh, Error> {
-    use plantscan_core::mesh::{combine_leaf_meshes, leaf_areas, plant_leaf_area, AreaOptions};
-    let seg = &r.segmentation;
-    let (mut pos, mut leaf) = (Vec::new(), Vec::new());
-    for (i, p) in cloud.positions.iter().enumerate() {
-        if seg.organ[i] == ORGAN_LEAF && seg.leaf[i] >= 1 && p.iter().all(|c| c.is_finite()) {
-            pos.push(*p);
-            leaf.push(seg.leaf[i]);
-        }
-    }
-    let opts = AreaOptions {
-        keep_meshes,
-        ..Default::default()
-    };
-    let up = Vector3::from(t.up);
-    let areas = leaf_areas(&pos, &leaf, up, &opts)?;
-    let s2 = t.scale_cm_per_unit.map_or(1.0, |s| s * s);
-    for la in &areas {
-        if let Some(l) = t.leaves.iter_mut().find(|l| l.id == la.id) {
-            l.area = la.area.map(|a| a * s2);
-            if let Some(reason) = &la.reason {
-                l.notes.push(format!("area: {reason}"));
-            }
-        }
-    }
-    t.plant.leaf_area = plant_leaf_area(&areas).map(|a| a * s2);
-    let parts: Vec<(u32, &plantscan_core::Mesh)> = areas
-        .iter()
-        .filter_map(|la| la.mesh.as_ref().map(|m| (la.id, m)))
-        .collect();
-    Ok(combine_leaf_meshes(&parts))
-}
+pub use plantscan_core::report::{fill_leaf_areas, measure_segmented, trait_table, traits_csv};
 
 /// What [`measure_into`] produced.
 pub struct Measured {
