@@ -12,6 +12,7 @@
 //! checked against the file size before anything is allocated.
 #![warn(missing_docs)]
 
+pub mod align;
 pub mod analyze;
 pub mod binary;
 pub mod dense;
@@ -19,6 +20,7 @@ pub mod frame;
 pub mod io;
 pub mod model;
 pub mod nvm;
+pub mod rendered;
 pub mod synthetic;
 pub mod text;
 pub mod workspace;
