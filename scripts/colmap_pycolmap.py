@@ -3,6 +3,10 @@
 
   colmap_pycolmap.py rewrite IN_MODEL OUT_BIN OUT_TXT   read a model, write it as 4.x (bin + txt)
   colmap_pycolmap.py synth OUT_BIN OUT_TXT              pycolmap's own synthetic 4.x model (2-camera rigs)
+  colmap_pycolmap.py sfm IMAGES OUT                     SfM on the CPU (PINHOLE, one camera, 2048 SIFT
+                                                        features, exhaustive matching, incremental mapping):
+                                                        OUT/database.db, models in OUT/sparse/N; stats of the largest
+  colmap_pycolmap.py stats MODEL                        statistics of a model
 
 Prints pycolmap's statistics of the model as JSON on stdout.
 """
@@ -48,6 +52,28 @@ def main(argv):
         o.num_points3D = 300
         r = pycolmap.synthesize_dataset(o)
         write(r, argv[1], argv[2])
+    elif len(argv) >= 3 and argv[0] == "sfm":
+        out = argv[2]
+        os.makedirs(os.path.join(out, "sparse"), exist_ok=True)
+        db = os.path.join(out, "database.db")
+        reader = pycolmap.ImageReaderOptions()
+        reader.camera_model = "PINHOLE"
+        ext = pycolmap.FeatureExtractionOptions()
+        ext.use_gpu = False
+        ext.sift.max_num_features = 2048
+        pycolmap.extract_features(db, argv[1], camera_mode=pycolmap.CameraMode.SINGLE,
+                                  reader_options=reader, extraction_options=ext,
+                                  device=pycolmap.Device.cpu)
+        match = pycolmap.FeatureMatchingOptions()
+        match.use_gpu = False
+        pycolmap.match_exhaustive(db, matching_options=match, device=pycolmap.Device.cpu)
+        models = pycolmap.incremental_mapping(db, argv[1], os.path.join(out, "sparse"))
+        if not models:
+            print("pycolmap: the mapper registered no model", file=sys.stderr)
+            return 1
+        r = max(models.values(), key=lambda m: m.num_reg_images())
+    elif len(argv) >= 2 and argv[0] == "stats":
+        r = pycolmap.Reconstruction(argv[1])
     else:
         print(__doc__, file=sys.stderr)
         return 2

@@ -9,9 +9,17 @@
 #     plantscan's text is the same model);
 #   - pycolmap writes 4.x models (rigs, frames; its own synthetic rigs of
 #     two cameras, and plantscan's model rewritten) that plantscan reads,
-#     with pycolmap's statistics.
-# Safe to re-run; called from scripts/test-all.sh. ~1 min after the first
-# install on 2 cores.
+#     with pycolmap's statistics;
+#   - dense without CUDA: a rendered capture (16 views, 640x480) written as
+#     an image_undistorter workspace with the true depth/normal maps,
+#     `colmap stereo_fusion`, then `plantscan colmap --known-distance`
+#     between two camera centres: leaf count and stem height (<= 3 %);
+#   - sparse SfM: a rendered capture through colmap's feature_extractor,
+#     exhaustive_matcher and mapper, and through pycolmap 4.2.1: counts
+#     equal model_analyzer's / pycolmap's, camera centres match the
+#     rendered ones after a similarity (Umeyama).
+# Safe to re-run; called from scripts/test-all.sh. About 4 min wall on the
+# shared 2-core machine at load 10 (~2 CPU-min) after the first install.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 say() { printf '\n==> %s\n' "$*"; }

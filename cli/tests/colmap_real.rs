@@ -8,8 +8,11 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use plantscan_colmap::align::umeyama;
+use plantscan_colmap::dense::read_vis;
 use plantscan_colmap::io::{read_model, write_model, ModelFormat};
 use plantscan_colmap::model::{Camera, CAMERA_MODELS};
+use plantscan_colmap::rendered::{write_dense_workspace, DenseWorkspaceOptions};
 use plantscan_colmap::synthetic::{default_params, synthetic_model, SyntheticOptions};
 use plantscan_colmap::{ModelStats, Reconstruction};
 
@@ -372,4 +375,367 @@ fn plantscan_reads_pycolmap_4x_models() {
         }
         check_py(dir, &py, &plantscan_stats(&t.join(dir)));
     }
+}
+
+fn json_file(p: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+/// The plant of the dense test: tomato in a pot, seed 2. Chosen because
+/// `plantscan measure` on a noise-free sample of the true surface of this
+/// plant (`--density 30 --noise 0`, what fusing exact depth maps
+/// approximates) finds all 8 leaves and the stem height within the traits
+/// target (+2.8 %, target ≤ 3 %); the test checks that again, so a failure
+/// of the fused run is the bridge's (fusion layout, scale, up axis), not
+/// the segmentation's. The segmentation is not robust across plants yet
+/// (docs/traits.md): seeds 1, 3, 5 of tomato miss the stem target even on
+/// their true clouds, and at 320×240 or 480×360 the fused cloud (2–5 k plant
+/// points) is too sparse for it — 640×480 gives ~8.5 k.
+const DENSE_SPECIES: &str = "tomato";
+const DENSE_SEED: &str = "2";
+
+#[test]
+#[ignore = "needs the colmap binary (scripts/test-colmap.sh)"]
+fn stereo_fusion_of_the_true_maps_then_plantscan_colmap_meets_the_trait_targets() {
+    let (_d, t) = tmp();
+    let cap = t.join("capture");
+    let start = std::time::Instant::now();
+    // A rendered capture in an arbitrary SfM-like frame (rotation, offset,
+    // scale: model units are not cm).
+    run(plantscan().args([
+        "--quiet",
+        "synth",
+        "--species",
+        DENSE_SPECIES,
+        "--seed",
+        DENSE_SEED,
+        "--pot",
+        "--random-frame",
+        "--render",
+        "16",
+        "--rings",
+        "2",
+        "--width",
+        "640",
+        "--height",
+        "480",
+        "--out",
+        s(&cap),
+    ]));
+    let render_s = start.elapsed().as_secs_f64();
+    let ws = t.join("dense");
+    let rep = write_dense_workspace(&cap, &ws, &DenseWorkspaceOptions::default()).unwrap();
+    let fused = ws.join("fused.ply");
+    let t0 = std::time::Instant::now();
+    run(colmap().args([
+        "stereo_fusion",
+        "--workspace_path",
+        s(&ws),
+        "--workspace_format",
+        "COLMAP",
+        "--input_type",
+        "geometric",
+        "--output_path",
+        s(&fused),
+    ]));
+    let fusion_s = t0.elapsed().as_secs_f64();
+    // fused.ply + fused.ply.vis, consistent with each other and the model.
+    let vis = read_vis(&ws.join("fused.ply.vis")).unwrap();
+    let n_fused = plantscan_colmap::workspace::ply_vertex_count(&fused).unwrap();
+    assert_eq!(vis.len() as u64, n_fused);
+    assert!(n_fused > 20_000, "{n_fused} fused points");
+    assert!(vis
+        .iter()
+        .all(|v| v.len() >= 2 && v.iter().all(|i| (*i as usize) < rep.images)));
+
+    // The known distance: camera centres of the first and the opposite
+    // image of the lowest ring, in cm (world = scale × cm).
+    let truth = json_file(&cap.join("truth.json"));
+    let cams = json_file(&cap.join("cameras.json"));
+    let scale = truth["frame"]["scale"].as_f64().unwrap();
+    let centre = |k: usize| -> [f64; 3] {
+        let c = &cams["images"][k]["center"];
+        [0, 1, 2].map(|i| c[i].as_f64().unwrap())
+    };
+    let (a, b) = (centre(0), centre(4));
+    let dist_cm = ((0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>()).sqrt() / scale;
+    let out = t.join("traits");
+    let t1 = std::time::Instant::now();
+    run(plantscan().args([
+        "--quiet",
+        "colmap",
+        s(&ws),
+        "--out",
+        s(&out),
+        "--known-distance",
+        cams["images"][0]["name"].as_str().unwrap(),
+        cams["images"][4]["name"].as_str().unwrap(),
+        &format!("{dist_cm}cm"),
+    ]));
+    let measure_s = t1.elapsed().as_secs_f64();
+    let report = json_file(&out.join("colmap.json"));
+    assert_eq!(report["cloud"]["kind"], "Fused", "{report}");
+    let traits = json_file(&out.join("traits.json"));
+    let got_scale = traits["scale_cm_per_unit"].as_f64().unwrap();
+    assert!(
+        (got_scale * scale - 1.0).abs() < 1e-6,
+        "scale {got_scale} cm/unit, true {}",
+        1.0 / scale
+    );
+    let p = &traits["plant"];
+    let leaves_true = truth["leaf_count"].as_u64().unwrap();
+    let stem_true = truth["stem_height"].as_f64().unwrap();
+    let stem = p["stem_height"].as_f64().unwrap();
+    let stem_err = (stem - stem_true) / stem_true;
+    // Leaf lengths: each measured leaf against the truth leaf whose apex
+    // is nearest (both in model units).
+    let tl = truth["leaves"].as_array().unwrap();
+    let mut len_errs = Vec::new();
+    for l in traits["leaves"].as_array().unwrap() {
+        let (Some(apex), Some(len)) = (l["apex"].as_array(), l["length"].as_f64()) else {
+            continue;
+        };
+        let ap: Vec<f64> = apex.iter().map(|v| v.as_f64().unwrap()).collect();
+        let best = tl
+            .iter()
+            .min_by(|x, y| {
+                let d = |l: &serde_json::Value| {
+                    (0..3)
+                        .map(|i| (l["apex_model"][i].as_f64().unwrap() - ap[i]).powi(2))
+                        .sum::<f64>()
+                };
+                d(x).total_cmp(&d(y))
+            })
+            .unwrap();
+        let lt = best["length"].as_f64().unwrap();
+        len_errs.push((len - lt) / lt);
+    }
+    let mape = 100.0 * len_errs.iter().map(|e| e.abs()).sum::<f64>() / len_errs.len() as f64;
+    eprintln!(
+        "dense: {} images, {} seeded sparse points, {n_fused} fused points; \
+         leaves {} (true {leaves_true}); stem height {stem:.2} cm (true {stem_true:.2}, {:+.2} %); \
+         leaf length MAPE {mape:.2} % over {} leaves, errors {:?} %; \
+         wall: render {render_s:.1} s, stereo_fusion {fusion_s:.1} s, plantscan colmap {measure_s:.1} s",
+        rep.images,
+        rep.points,
+        p["leaf_count"],
+        100.0 * stem_err,
+        len_errs.len(),
+        len_errs
+            .iter()
+            .map(|e| (1000.0 * e).round() / 10.0)
+            .collect::<Vec<_>>()
+    );
+    // The premise: on the true surface the pipeline meets the targets.
+    let tc = t.join("true_cloud");
+    run(plantscan().args([
+        "--quiet",
+        "synth",
+        "--species",
+        DENSE_SPECIES,
+        "--seed",
+        DENSE_SEED,
+        "--pot",
+        "--density",
+        "30",
+        "--noise",
+        "0",
+        "--out",
+        s(&tc),
+    ]));
+    run(plantscan().args([
+        "--quiet",
+        "measure",
+        s(&tc.join("plant.ply")),
+        "--out",
+        s(&tc.join("m")),
+    ]));
+    let tt = json_file(&tc.join("m/traits.json"));
+    let tc_stem = tt["plant"]["stem_height"].as_f64().unwrap();
+    eprintln!(
+        "true cloud (density 30, no noise): leaves {}, stem height {tc_stem:.2} cm ({:+.2} %)",
+        tt["plant"]["leaf_count"],
+        100.0 * (tc_stem - stem_true) / stem_true
+    );
+    assert_eq!(tt["plant"]["leaf_count"].as_u64(), Some(leaves_true));
+    assert!((tc_stem - stem_true).abs() <= 0.03 * stem_true);
+    assert_eq!(p["leaf_count"].as_u64(), Some(leaves_true), "leaf count");
+    assert!(
+        stem_err.abs() <= 0.03,
+        "stem height {stem:.2} cm vs true {stem_true:.2} cm: {:+.2} % (target ≤ 3 %)",
+        100.0 * stem_err
+    );
+}
+
+/// The largest model (most registered images) the mapper wrote under
+/// `dir` (`dir/0`, `dir/1`, ...).
+fn largest_model(dir: &Path) -> PathBuf {
+    let mut best: Option<(usize, PathBuf)> = None;
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if plantscan_colmap::io::detect_format(&p).is_none() {
+            continue;
+        }
+        let n = read_model(&p).unwrap().0.images.len();
+        if best.as_ref().is_none_or(|(m, _)| n > *m) {
+            best = Some((n, p));
+        }
+    }
+    best.expect("the mapper wrote no model").1
+}
+
+/// Registered camera centres of `model` against the rendered ones (by
+/// image name) after a similarity alignment; returns (registered, rms and
+/// max residual as fractions of the true cameras' RMS distance from their
+/// centroid).
+fn align_to_rendering(model: &Reconstruction, cams: &serde_json::Value) -> (usize, f64, f64) {
+    let mut src = Vec::new();
+    let mut dst = Vec::new();
+    for im in cams["images"].as_array().unwrap() {
+        if let Some(m) = model.image_by_name(im["name"].as_str().unwrap()) {
+            src.push(m.cam_from_world.center());
+            let c = &im["center"];
+            dst.push(nalgebra::Point3::new(
+                c[0].as_f64().unwrap(),
+                c[1].as_f64().unwrap(),
+                c[2].as_f64().unwrap(),
+            ));
+        }
+    }
+    let fit = umeyama(&src, &dst).unwrap();
+    let n = dst.len() as f64;
+    let mean = dst.iter().map(|p| p.coords).sum::<nalgebra::Vector3<f64>>() / n;
+    let spread = (dst
+        .iter()
+        .map(|p| (p.coords - mean).norm_squared())
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    (src.len(), fit.rms / spread, fit.max / spread)
+}
+
+#[test]
+#[ignore = "needs the colmap binary (scripts/test-colmap.sh)"]
+fn colmap_sfm_on_a_rendered_capture_registers_the_true_cameras() {
+    let (_d, t) = tmp();
+    let cap = t.join("capture");
+    let start = std::time::Instant::now();
+    run(plantscan().args([
+        "--quiet",
+        "synth",
+        "--species",
+        "tomato",
+        "--seed",
+        "1",
+        "--pot",
+        "--random-frame",
+        "--render",
+        "16",
+        "--rings",
+        "2",
+        "--width",
+        "640",
+        "--height",
+        "480",
+        "--out",
+        s(&cap),
+    ]));
+    let mut times = vec![("render", start.elapsed().as_secs_f64())];
+    let db = t.join("database.db");
+    let images = cap.join("images");
+    let sparse = t.join("sparse");
+    std::fs::create_dir_all(&sparse).unwrap();
+    let steps: [(&str, Vec<&str>); 3] = [
+        (
+            "feature_extractor",
+            vec![
+                "--database_path",
+                s(&db),
+                "--image_path",
+                s(&images),
+                "--ImageReader.camera_model",
+                "PINHOLE",
+                "--ImageReader.single_camera",
+                "1",
+                "--SiftExtraction.use_gpu",
+                "0",
+                "--SiftExtraction.max_num_features",
+                "2048",
+            ],
+        ),
+        (
+            "exhaustive_matcher",
+            vec!["--database_path", s(&db), "--SiftMatching.use_gpu", "0"],
+        ),
+        (
+            "mapper",
+            vec![
+                "--database_path",
+                s(&db),
+                "--image_path",
+                s(&images),
+                "--output_path",
+                s(&sparse),
+            ],
+        ),
+    ];
+    for (name, args) in steps {
+        let t0 = std::time::Instant::now();
+        run(colmap()
+            .env("QT_QPA_PLATFORM", "offscreen")
+            .arg(name)
+            .args(args));
+        times.push((name, t0.elapsed().as_secs_f64()));
+    }
+    let model = largest_model(&sparse);
+    // plantscan reads COLMAP's model and counts as model_analyzer does.
+    let o = run(colmap().args(["model_analyzer", "--path", s(&model)]));
+    let cv = analyzer_values(&format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    ));
+    check_stats("colmap mapper model", &cv, &plantscan_stats(&model));
+    let (rec, _) = read_model(&model).unwrap();
+    let cams = json_file(&cap.join("cameras.json"));
+    let (reg, rms, max) = align_to_rendering(&rec, &cams);
+    eprintln!(
+        "colmap 3.8 SfM: {reg}/16 registered, {} points, camera centres after a similarity: \
+         rms {:.3} %, max {:.3} % of the ring spread; wall {:?}",
+        rec.points3d.len(),
+        100.0 * rms,
+        100.0 * max,
+        times
+            .iter()
+            .map(|(n, s)| format!("{n} {s:.1} s"))
+            .collect::<Vec<_>>()
+    );
+    assert!(reg >= 15, "only {reg} of 16 images registered");
+    assert!(rms <= 0.005 && max <= 0.01, "rms {rms}, max {max}");
+    // The same check on pycolmap 4.2.1's reconstruction of the capture.
+    let py_out = t.join("pycolmap");
+    let t0 = std::time::Instant::now();
+    run(python().args(["sfm", s(&images), s(&py_out)]));
+    let py_s = t0.elapsed().as_secs_f64();
+    let pm = largest_model(&py_out.join("sparse"));
+    let (prec, rep) = read_model(&pm).unwrap();
+    assert!(rep.rigs_and_frames, "pycolmap 4.2.1 writes rigs and frames");
+    let o = run(python().args(["stats", s(&pm)]));
+    check_py(
+        "pycolmap mapper model",
+        &py_stats(&o),
+        &plantscan_stats(&pm),
+    );
+    let (preg, prms, pmax) = align_to_rendering(&prec, &cams);
+    eprintln!(
+        "pycolmap 4.2.1 SfM: {preg}/16 registered, {} points, rms {:.3} %, max {:.3} %; wall {py_s:.1} s",
+        prec.points3d.len(),
+        100.0 * prms,
+        100.0 * pmax
+    );
+    assert!(preg >= 15, "pycolmap: only {preg} of 16 images registered");
+    assert!(
+        prms <= 0.005 && pmax <= 0.01,
+        "pycolmap: rms {prms}, max {pmax}"
+    );
 }
