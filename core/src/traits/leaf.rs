@@ -692,7 +692,12 @@ fn stiff_midrib(pts: &[Point3<f64>], raw: &Polyline, h: f64) -> Option<Polyline>
 /// `s_i ∈ [0, len]` with `k` intervals, lightly regularised by the second
 /// differences of the control points; returns the curve sampled at
 /// `8k + 1` points.
-fn fit_spline(pts: &[Point3<f64>], s: &[f64], len: f64, k: usize) -> Option<Vec<Point3<f64>>> {
+pub(crate) fn fit_spline(
+    pts: &[Point3<f64>],
+    s: &[f64],
+    len: f64,
+    k: usize,
+) -> Option<Vec<Point3<f64>>> {
     use nalgebra::{DMatrix, DVector};
     let m = k + 3;
     let basis = |u: f64| -> (usize, [f64; 4]) {

@@ -443,7 +443,7 @@ pub fn measure(input: &TraitsInput, opts: &TraitsOptions) -> Result<PlantTraits>
     // Attachments and plant-level traits.
     let sc = input.scale_cm_per_unit.unwrap_or(1.0);
     let mut leaves = Vec::with_capacity(leaf_list.len());
-    let mut highest: Option<(f64, u32, Point3<f64>)> = None;
+    let mut highest: Option<(f64, u32, Point3<f64>, bool)> = None;
     let mut spacings = Vec::new();
     let mut sigmas = Vec::new();
     for ((id, pts), (m, th)) in leaf_list.iter().zip(&measured) {
@@ -453,9 +453,11 @@ pub fn measure(input: &TraitsInput, opts: &TraitsOptions) -> Result<PlantTraits>
             let b = m.stipule.or(th.stipule)?;
             sm.attachment(&b, stem_index.as_ref()?)
         });
-        if let Some((h, p)) = att {
-            if highest.is_none_or(|x| h > x.0) {
-                highest = Some((h, **id, p));
+        if let Some(a) = att {
+            // Sure attachments outrank unsure ones; the highest wins.
+            let key = (a.sure, a.s);
+            if highest.is_none_or(|x| (key.0 && !x.3) || (key.0 == x.3 && key.1 > x.0)) {
+                highest = Some((a.s, **id, a.point, a.sure));
             }
         }
         let c = pts.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / pts.len() as f64;
@@ -465,6 +467,11 @@ pub fn measure(input: &TraitsInput, opts: &TraitsOptions) -> Result<PlantTraits>
         };
         let mut leaf_notes = m.notes.clone();
         leaf_notes.extend(th.notes.iter().cloned());
+        if att.is_some_and(|a| !a.sure) {
+            leaf_notes.push(
+                "attachment: the leaf's base is away from the stem (projected; unsure)".into(),
+            );
+        }
         leaves.push(LeafTraits {
             id: **id,
             points: pts.len(),
@@ -482,8 +489,8 @@ pub fn measure(input: &TraitsInput, opts: &TraitsOptions) -> Result<PlantTraits>
             azimuth_deg: azimuth,
             elevation_deg: elevation,
             midrib_turn_deg: m.turn_deg,
-            attachment: att.map(|a| arr(&a.1)),
-            attachment_height: att.map(|a| a.0 * sc),
+            attachment: att.map(|a| arr(&a.point)),
+            attachment_height: att.map(|a| a.s * sc),
             coverage: m.coverage,
             holes: m.holes,
             partial: m.partial,
@@ -536,9 +543,9 @@ pub fn measure(input: &TraitsInput, opts: &TraitsOptions) -> Result<PlantTraits>
         let d = nrm.dot(&top_pt.coords) - off + (top_h - top_pt.coords.dot(&up)) * c;
         Some(d / c)
     });
-    let stem_height = highest.and_then(|(h, _, _)| stem_model.as_ref().map(|_| h));
+    let stem_height = highest.and_then(|(h, _, _, _)| stem_model.as_ref().map(|_| h));
     let stem_height_straight = match (highest, base) {
-        (Some((_, _, p)), Some(b)) => Some((p - b).norm()),
+        (Some((_, _, p, _)), Some(b)) => Some((p - b).norm()),
         _ => None,
     };
     if stem_model.is_some() && highest.is_none() && !by_leaf.is_empty() {

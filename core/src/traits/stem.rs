@@ -18,7 +18,7 @@ use std::collections::HashMap;
 use nalgebra::{Point3, Vector3};
 
 use super::graph::{geodesic, Graph, NONE};
-use super::leaf::Polyline;
+use super::leaf::{fit_spline, Polyline};
 use super::stats::{expected_gap, median};
 use super::TraitsOptions;
 use crate::spatial::SpatialIndex;
@@ -202,6 +202,20 @@ impl StemModel {
             centres.push(c);
             radii.push(r);
         }
+        // A petiole that continues the main chain above the top node (the
+        // stem's apex stub is short, so past it the top leaf's petiole is
+        // the only piece left to follow) is a thin tail: cut it off, so
+        // that leaf attaches at its node through the petiole.
+        let counts: Vec<f64> = members.iter().map(|m| m.len() as f64).collect();
+        if let Some(k) = thin_tail(&counts) {
+            for &c in &chain[k..] {
+                on_main[c] = false;
+            }
+            chain.truncate(k);
+            members.truncate(k);
+            centres.truncate(k);
+            radii.truncate(k);
+        }
         let radius = median(&radii).unwrap_or(0.0);
         // Average over about a stem diameter.
         let group = (((2.0 * radius).max(6.0 * h) / dz).ceil() as usize).max(1);
@@ -264,7 +278,8 @@ impl StemModel {
         let mut line_v = vec![base];
         line_v.extend(verts);
         line_v.push(top);
-        let line = Polyline::new(line_v)?;
+        let raw = Polyline::new(line_v)?;
+        let line = smooth_centreline(&raw, radius, h).unwrap_or(raw);
         Some(StemModel {
             base,
             spacing: h,
@@ -288,13 +303,27 @@ impl StemModel {
         (s, self.line.point_at(s))
     }
 
-    /// Where a leaf whose base is at `b` attaches: `(arc length from the
-    /// stem base, point on the centreline)`.
-    pub fn attachment(&self, b: &Point3<f64>, index: &SpatialIndex) -> Option<(f64, Point3<f64>)> {
+    /// Where a leaf whose base is at `b` attaches: arc length from the stem
+    /// base, the point on the centreline, and whether the evidence is
+    /// sound — the base touches the main stem, or its petiole, followed
+    /// back, points at the centreline. A base far from the stem (its
+    /// blade's lowest part lost to a hole or hidden by another leaf) or a
+    /// petiole line that misses the stem gives a projection only, marked
+    /// unsure; stem height ignores unsure attachments when it has sure ones.
+    pub fn attachment(&self, b: &Point3<f64>, index: &SpatialIndex) -> Option<Attachment> {
+        let near = 2.0 * self.radius + 6.0 * self.spacing;
+        let direct = |p: &Point3<f64>| {
+            let (s, q) = self.project(p);
+            Attachment {
+                s,
+                point: q,
+                sure: (p - q).norm() <= near,
+            }
+        };
         let q = index.nearest(b)?.index;
         let mut c = self.comp_of[q];
         if c == NONE || self.on_main[c as usize] {
-            return Some(self.project(b));
+            return Some(direct(b));
         }
         // Follow the petiole down to the main stem.
         let mut branch = Vec::new();
@@ -305,7 +334,7 @@ impl StemModel {
             guard += 1;
         }
         if c == NONE || branch.is_empty() {
-            return Some(self.project(b));
+            return Some(direct(b));
         }
         branch.reverse();
         let span = ((3.0 * self.radius).max(10.0 * self.spacing) / self.slice).ceil() as usize;
@@ -318,7 +347,7 @@ impl StemModel {
             })
             .collect();
         if cents.len() < 2 {
-            return Some(self.project(&cents[0]));
+            return Some(direct(&cents[0]));
         }
         let half = cents.len() / 2;
         let pa = Point3::from(
@@ -335,7 +364,7 @@ impl StemModel {
         );
         let dir = pb - pa;
         if dir.norm() <= 1e-12 {
-            return Some(self.project(&cents[0]));
+            return Some(direct(&cents[0]));
         }
         let dir = dir.normalize();
         // Closest approach of the backward petiole line to the centreline.
@@ -351,11 +380,75 @@ impl StemModel {
         }
         let (s, d) = best?;
         if d > 3.0 * self.radius + 5.0 * self.spacing {
-            return Some(self.project(&cents[0]));
+            return Some(direct(&cents[0]));
         }
-        Some((s, self.line.point_at(s)))
+        Some(Attachment {
+            s,
+            point: self.line.point_at(s),
+            sure: true,
+        })
     }
 }
+
+/// Where a leaf meets the stem centreline ([`StemModel::attachment`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Attachment {
+    /// Arc length from the stem base.
+    pub s: f64,
+    /// The point on the centreline.
+    pub point: Point3<f64>,
+    /// The leaf's base or petiole reaches the stem there (else a projection
+    /// of a base far from the stem).
+    pub sure: bool,
+}
+
+/// The centreline as a least-squares cubic B-spline with knots about
+/// [`KNOT_RADII`] stem radii apart (at least 20 spacings): ring centres
+/// wobble by a fraction of the radius where petioles and noise pull them,
+/// and the wobble adds to the arc length (2–4 % on thin stems); a stem
+/// bends over many diameters, so the spline keeps its shape.
+fn smooth_centreline(raw: &Polyline, radius: f64, h: f64) -> Option<Polyline> {
+    let len = raw.length();
+    if !(len.is_finite() && len > 4.0 * h) {
+        return None;
+    }
+    let knot = (KNOT_RADII * radius).max(20.0 * h);
+    let k = ((len / knot).ceil() as usize).clamp(1, 64);
+    let nres = (16 * k).max(64);
+    let s: Vec<f64> = (0..=nres).map(|j| len * j as f64 / nres as f64).collect();
+    let p: Vec<Point3<f64>> = s.iter().map(|&t| raw.point_at(t)).collect();
+    Polyline::new(fit_spline(&p, &s, len, k)?)
+}
+
+/// Knot spacing of the smoothed centreline, in stem radii.
+const KNOT_RADII: f64 = 4.0;
+
+/// Start of a thin tail of the main chain, from the point counts of its
+/// pieces (slices of equal thickness, so a count is proportional to the
+/// tube's circumference): the longest suffix (at least [`TAIL_MIN`]
+/// pieces, starting in the upper half) whose every count is under
+/// [`TAIL_RATIO`] times the median count of the [`TAIL_REF`] pieces below
+/// it. Petioles are a third of the stem's radius or less; ring radii are
+/// no use for this, noise inflates a thin tube's. A tapering stem or one
+/// side of it lost to a hole stays above the ratio.
+fn thin_tail(counts: &[f64]) -> Option<usize> {
+    let n = counts.len();
+    if n < 2 * TAIL_MIN + 2 {
+        return None;
+    }
+    (n / 2..=n - TAIL_MIN).find(|&k| {
+        let lo = k.saturating_sub(TAIL_REF);
+        median(&counts[lo..k])
+            .is_some_and(|r| r > 0.0 && counts[k..].iter().all(|&x| x < TAIL_RATIO * r))
+    })
+}
+
+/// Fewest pieces in a thin tail ([`thin_tail`]).
+const TAIL_MIN: usize = 3;
+/// Pieces below a thin tail that give the stem's count there.
+const TAIL_REF: usize = 8;
+/// Largest tail count, as a fraction of the stem's count below it.
+const TAIL_RATIO: f64 = 0.5;
 
 /// Closest points between the segment `a + s·e` (s ∈ [0, 1]) and the
 /// backward ray `p + t·d` (t ≤ 0, `d` unit): returns `(s, t)`.
@@ -383,4 +476,57 @@ fn closest_segment_ray(
         t = (wd + s * ed).min(0.0);
     }
     (s, t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn thin_tail_finds_a_petiole_past_the_top_node() {
+        let mut c: Vec<f64> = (0..40).map(|i| 200.0 + (i % 5) as f64 * 10.0).collect();
+        c.extend([70.0, 65.0, 60.0, 62.0, 58.0, 30.0, 2.0]);
+        assert_eq!(thin_tail(&c), Some(40));
+    }
+
+    #[test]
+    fn thin_tail_ignores_taper_holes_and_short_ends() {
+        // A stem tapering to 60 % of its base count: no tail.
+        let taper: Vec<f64> = (0..50).map(|i| 200.0 - 1.6 * i as f64).collect();
+        assert_eq!(thin_tail(&taper), None);
+        // Half the ring lost to a hole below the top: the top is whole again.
+        let mut hole = vec![200.0; 40];
+        hole[30..36].fill(90.0);
+        assert_eq!(thin_tail(&hole), None);
+        // Two thin pieces at the very end are the apex closing, not a tail.
+        let mut end = vec![200.0; 40];
+        end.extend([60.0, 5.0]);
+        assert_eq!(thin_tail(&end), None);
+    }
+
+    #[test]
+    fn smoothing_removes_wobble_not_the_bend() {
+        // A quarter circle of radius 10 with a ±0.05 wobble every 0.5.
+        let n = 200;
+        let r = 10.0;
+        let v: Vec<Point3<f64>> = (0..=n)
+            .map(|i| {
+                let a = std::f64::consts::FRAC_PI_2 * i as f64 / n as f64;
+                let w = 0.05 * if i % 2 == 0 { 1.0 } else { -1.0 };
+                Point3::new((r + w) * a.cos(), 0.0, (r + w) * a.sin())
+            })
+            .collect();
+        let raw = Polyline::new(v).unwrap();
+        let truth = std::f64::consts::FRAC_PI_2 * r;
+        assert!(
+            raw.length() > 1.02 * truth,
+            "wobble should lengthen the raw line"
+        );
+        let s = smooth_centreline(&raw, 0.3, 0.01).unwrap();
+        assert!(
+            (s.length() - truth).abs() < 0.003 * truth,
+            "{} vs {truth}",
+            s.length()
+        );
+    }
 }
