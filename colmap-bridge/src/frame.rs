@@ -316,6 +316,90 @@ pub struct KnownDistance {
     pub length_cm: f64,
 }
 
+impl KnownDistance {
+    /// Parses `A B LENGTH` as `plantscan colmap --known-distance` takes them
+    /// (ends: `IMAGE_NAME` / `image:NAME` / `point:ID`; length with units
+    /// mm, cm, m, in); errors name the option `known-distance`.
+    pub fn parse(a: &str, b: &str, length: &str) -> Result<KnownDistance> {
+        let e = |m: String| Error::option("known-distance", m);
+        Ok(KnownDistance {
+            a: Endpoint::parse(a).map_err(e)?,
+            b: Endpoint::parse(b).map_err(e)?,
+            length_cm: parse_length_cm(length).map_err(e)?,
+        })
+    }
+}
+
+/// The up axis `plantscan colmap` measures with ([`choose_up`]).
+#[derive(Debug, Clone)]
+pub struct UpChoice {
+    /// The axis (`None`: neither given nor found; the pipeline estimates
+    /// its own).
+    pub up: Option<[f64; 3]>,
+    /// How it was chosen (`colmap.json`'s `up`: `source`, `up`, and the
+    /// `cameras` / `ground` estimates; `null` without a model).
+    pub report: serde_json::Value,
+    /// Remarks for the user (disagreements, camera-estimate notes, no up).
+    pub warnings: Vec<String>,
+}
+
+/// The up axis of a workspace: `given` when set, else the cameras' axis
+/// ([`up_from_reconstruction`]) replaced by the ground plane's normal of
+/// `points` when that agrees with it ([`ground_check`]), else none.
+pub fn choose_up(
+    given: Option<[f64; 3]>,
+    rec: Option<&Reconstruction>,
+    points: &[Point3<f64>],
+    colors: Option<&[[f32; 3]]>,
+) -> Result<UpChoice> {
+    let mut warnings = Vec::new();
+    if let Some(u) = given {
+        return Ok(UpChoice {
+            up: Some(u),
+            report: serde_json::json!({"source": "--up", "up": u}),
+            warnings,
+        });
+    }
+    let Some(rec) = rec else {
+        return Ok(UpChoice {
+            up: None,
+            report: serde_json::Value::Null,
+            warnings,
+        });
+    };
+    match up_from_reconstruction(rec) {
+        Ok(cu) => {
+            let gc = ground_check(points, colors, &cu.vector())?;
+            let (u, src) = match (gc.agrees, gc.normal) {
+                (true, Some(n)) => (n, "ground plane normal, oriented by the cameras"),
+                _ => {
+                    if gc.normal.is_some() {
+                        warnings.push(format!(
+                            "ground plane normal is {:.1}° from the camera up axis: using the cameras'",
+                            gc.angle_deg.unwrap_or(f64::NAN)
+                        ));
+                    }
+                    (cu.up, "cameras")
+                }
+            };
+            warnings.extend(cu.notes.iter().cloned());
+            Ok(UpChoice {
+                up: Some(u),
+                report: serde_json::json!({"source": src, "up": u, "cameras": cu, "ground": gc}),
+                warnings,
+            })
+        }
+        Err(e) => {
+            warnings.push(format!("no up axis from the cameras: {e}"));
+            Ok(UpChoice {
+                up: None,
+                report: serde_json::Value::Null,
+                warnings,
+            })
+        }
+    }
+}
+
 /// Where the metric scale came from.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ScaleInfo {

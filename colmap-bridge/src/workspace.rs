@@ -282,3 +282,172 @@ pub fn discover(root: &Path) -> Result<Workspace> {
         warnings,
     })
 }
+
+/// A sparse model and where it came from ([`load_model`]).
+#[derive(Debug, Clone)]
+pub struct LoadedModel {
+    /// The model.
+    pub rec: crate::Reconstruction,
+    /// The folder or file it was read from (`(VisualSFM)` after an .nvm).
+    pub from: String,
+    /// The reader's notes (e.g. an .nvm with more than one model).
+    pub notes: Vec<String>,
+}
+
+/// Loads the cameras of a model folder (text or binary), a workspace
+/// (its [`Workspace::sparse_model`], else its .nvm) or an `.nvm` file.
+pub fn load_model(path: &Path) -> Result<LoadedModel> {
+    if path.is_file()
+        && path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("nvm"))
+    {
+        let m = crate::nvm::read_nvm(path)?;
+        let mut notes = Vec::new();
+        if m.more_models {
+            notes.push("the .nvm holds more than one model; only the first is used".into());
+        }
+        return Ok(LoadedModel {
+            rec: m.to_reconstruction(),
+            from: format!("{} (VisualSFM)", path.display()),
+            notes,
+        });
+    }
+    if detect_format(path).is_some() {
+        let (rec, rep) = crate::io::read_model(path)?;
+        return Ok(LoadedModel {
+            rec,
+            from: path.display().to_string(),
+            notes: rep.notes,
+        });
+    }
+    let ws = discover(path)?;
+    if let Some(m) = &ws.sparse_model {
+        let (rec, rep) = crate::io::read_model(m)?;
+        return Ok(LoadedModel {
+            rec,
+            from: m.display().to_string(),
+            notes: rep.notes,
+        });
+    }
+    if let Some(n) = &ws.nvm {
+        return load_model(n);
+    }
+    Err(Error::format(
+        path,
+        FormatProblem::NotThisFormat,
+        "no COLMAP sparse model (cameras/images/points3D .bin or .txt) and no .nvm found",
+    ))
+}
+
+/// A workspace as `plantscan colmap` opens it ([`open_workspace`]).
+#[derive(Debug, Clone)]
+pub struct OpenedWorkspace {
+    /// The folder searched (the parent when a file was given).
+    pub root: PathBuf,
+    /// What discovery found.
+    pub workspace: Workspace,
+    /// The densest cloud ([`Workspace::densest`]).
+    pub chosen: CloudCandidate,
+    /// The sparse model or .nvm, when there is one.
+    pub model: Option<LoadedModel>,
+    /// Discovery warnings, then the model's notes.
+    pub warnings: Vec<String>,
+}
+
+/// Discovers the workspace at `path` (a folder, or a file in it), picks the
+/// densest cloud and loads the cameras; errors when no cloud is found.
+pub fn open_workspace(path: &Path) -> Result<OpenedWorkspace> {
+    let root = if path.is_file() {
+        path.parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| ".".into())
+    } else {
+        path.to_path_buf()
+    };
+    let ws = discover(&root)?;
+    let mut warnings = ws.warnings.clone();
+    let Some(chosen) = ws.densest().cloned() else {
+        return Err(Error::format(
+            &root,
+            FormatProblem::NotThisFormat,
+            "no cloud found: no fused.ply, no PMVS .ply, no sparse model, no .nvm",
+        ));
+    };
+    let model = if ws.sparse_model.is_some() || ws.nvm.is_some() {
+        Some(load_model(&root)?)
+    } else {
+        None
+    };
+    if let Some(m) = &model {
+        warnings.extend(m.notes.iter().cloned());
+    }
+    Ok(OpenedWorkspace {
+        root,
+        workspace: ws,
+        chosen,
+        model,
+        warnings,
+    })
+}
+
+impl OpenedWorkspace {
+    /// The `colmap.json` document of `plantscan colmap` (also what
+    /// `plantscan.measure_colmap` returns in Python): the workspace found,
+    /// the cloud used, the up axis (`up` = [`crate::frame::UpChoice::report`],
+    /// `pipeline_up` = the axis the pipeline measured with), the scale, all
+    /// warnings and the traits.
+    pub fn report_json(
+        &self,
+        up: &serde_json::Value,
+        pipeline_up: Option<[f64; 3]>,
+        scale: &crate::frame::ScaleInfo,
+        warnings: &[String],
+        traits: &impl serde::Serialize,
+    ) -> serde_json::Value {
+        let ws = &self.workspace;
+        serde_json::json!({
+            "workspace": self.root.display().to_string(),
+            "cloud": self.chosen,
+            "clouds_found": ws.clouds,
+            "sparse_model": ws.sparse_model,
+            "images_dir": ws.images_dir,
+            "database": ws.database,
+            "depth_maps": ws.depth_maps,
+            "normal_maps": ws.normal_maps,
+            "up": up,
+            "pipeline_up": pipeline_up,
+            "scale": scale,
+            "warnings": warnings,
+            "traits": traits,
+        })
+    }
+
+    /// Reads the chosen cloud as `plantscan colmap` does: a fused or PMVS
+    /// `.ply` with non-finite rows kept in place, a sparse cloud from the
+    /// model's 3D points.
+    pub fn read_cloud(
+        &self,
+    ) -> Result<(plantscan_core::PointCloud, plantscan_core::io::ReadReport)> {
+        use plantscan_core::io::{self, Format, NonFinitePolicy, ReadOptions, ReadReport};
+        match (self.chosen.kind, &self.model) {
+            (CloudKind::Fused | CloudKind::Pmvs, _) => {
+                let ropts = ReadOptions {
+                    non_finite: NonFinitePolicy::Keep,
+                    ..Default::default()
+                };
+                io::read_cloud(&self.chosen.path, &ropts)
+            }
+            (CloudKind::Sparse | CloudKind::NvmSparse, Some(m)) => {
+                let c = m.rec.to_cloud();
+                let mut r = ReadReport::new(&self.chosen.path, Format::Ply);
+                r.points_in_file = c.len();
+                Ok((c, r))
+            }
+            (CloudKind::Sparse | CloudKind::NvmSparse, None) => Err(Error::InvalidInput(format!(
+                "{}: a sparse cloud without its model",
+                self.chosen.path.display()
+            ))),
+        }
+    }
+}

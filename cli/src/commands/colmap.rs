@@ -7,17 +7,16 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use plantscan_colmap::frame::{self, Endpoint, KnownDistance, ScaleInfo};
-use plantscan_colmap::io::{read_model, write_model, ModelFormat};
-use plantscan_colmap::nvm::read_nvm;
-use plantscan_colmap::workspace::{discover, CloudKind, Workspace};
+use plantscan_colmap::frame::{self, KnownDistance, ScaleInfo};
+use plantscan_colmap::io::{write_model, ModelFormat};
+use plantscan_colmap::workspace;
 use plantscan_colmap::{ModelStats, Reconstruction};
-use plantscan_core::io::{Format, NonFinitePolicy, ReadOptions, ReadReport};
-use plantscan_core::{Error, FormatProblem};
+use plantscan_core::Error;
 use serde_json::json;
 
 use super::measure::{self, Units};
 use super::segment::{self, MethodName};
+use crate::exit::CliError;
 use crate::progress::Stage;
 use crate::Global;
 
@@ -123,43 +122,12 @@ fn input_err(e: Error) -> anyhow::Error {
     anyhow::Error::new(e)
 }
 
-/// Loads cameras from a model folder, workspace or .nvm; returns the model
-/// and a description of where it came from.
+/// Loads cameras from a model folder, workspace or .nvm
+/// (`plantscan_colmap::workspace::load_model`); returns the model, where it
+/// came from and the reader's notes.
 fn load_model(path: &Path) -> Result<(Reconstruction, String, Vec<String>)> {
-    if path.is_file()
-        && path
-            .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("nvm"))
-    {
-        let m = read_nvm(path).map_err(input_err)?;
-        let mut notes = Vec::new();
-        if m.more_models {
-            notes.push("the .nvm holds more than one model; only the first is used".into());
-        }
-        return Ok((
-            m.to_reconstruction(),
-            format!("{} (VisualSFM)", path.display()),
-            notes,
-        ));
-    }
-    if plantscan_colmap::io::detect_format(path).is_some() {
-        let (rec, rep) = read_model(path).map_err(input_err)?;
-        return Ok((rec, path.display().to_string(), rep.notes));
-    }
-    let ws = discover(path).map_err(input_err)?;
-    if let Some(m) = &ws.sparse_model {
-        let (rec, rep) = read_model(m).map_err(input_err)?;
-        return Ok((rec, m.display().to_string(), rep.notes));
-    }
-    if let Some(n) = &ws.nvm {
-        return load_model(n);
-    }
-    Err(Error::format(
-        path,
-        FormatProblem::NotThisFormat,
-        "no COLMAP sparse model (cameras/images/points3D .bin or .txt) and no .nvm found",
-    )
-    .into())
+    let m = workspace::load_model(path).map_err(input_err)?;
+    Ok((m.rec, m.from, m.notes))
 }
 
 fn analyze(a: AnalyzeArgs, g: Global) -> Result<()> {
@@ -220,12 +188,7 @@ fn known_distance(v: &[String]) -> Result<KnownDistance, Error> {
     let [a, b, len] = v else {
         return Err(Error::option("known-distance", "expects A B LENGTH"));
     };
-    let e = |m: String| Error::option("known-distance", m);
-    Ok(KnownDistance {
-        a: Endpoint::parse(a).map_err(e)?,
-        b: Endpoint::parse(b).map_err(e)?,
-        length_cm: frame::parse_length_cm(len).map_err(e)?,
-    })
+    KnownDistance::parse(a, b, len)
 }
 
 /// Runs the command.
@@ -252,99 +215,43 @@ pub fn run(a: Args, g: Global) -> Result<()> {
         },
         _ => ScaleInfo::unknown(),
     };
-    let root = if wsp.is_file() {
-        wsp.parent()
-            .map(Path::to_path_buf)
-            .unwrap_or_else(|| ".".into())
-    } else {
-        wsp.clone()
-    };
-    let ws: Workspace = discover(&root).map_err(input_err)?;
-    let mut warnings = ws.warnings.clone();
-    let Some(chosen) = ws.densest().cloned() else {
-        return Err(Error::format(
-            &root,
-            FormatProblem::NotThisFormat,
-            "no cloud found: no fused.ply, no PMVS .ply, no sparse model, no .nvm",
-        )
-        .into());
-    };
-    let cams = if ws.sparse_model.is_some() || ws.nvm.is_some() {
-        Some(load_model(&root)?)
-    } else {
-        None
-    };
-    if let Some((_, _, notes)) = &cams {
-        warnings.extend(notes.iter().cloned());
-    }
+    let opened = workspace::open_workspace(&wsp).map_err(input_err)?;
+    let mut warnings = opened.warnings.clone();
+    let chosen = &opened.chosen;
+    let cams = opened.model.as_ref();
     if let Some(kd) = &kd {
-        let Some((rec, _, _)) = &cams else {
+        let Some(m) = cams else {
             return Err(Error::option(
                 "known-distance",
                 "needs a sparse model or .nvm (camera centres / 3D points)",
             )
             .into());
         };
-        scale = frame::scale_from_known_distance(rec, kd)?;
+        scale = frame::scale_from_known_distance(&m.rec, kd)?;
     }
 
     // The cloud.
     let stage = Stage::start("reading", g.quiet);
-    let (cloud, read, label) = match chosen.kind {
-        CloudKind::Fused | CloudKind::Pmvs => {
-            let ropts = ReadOptions {
-                non_finite: NonFinitePolicy::Keep,
-                ..Default::default()
-            };
-            let (c, r) = super::read_input_with(&chosen.path, &ropts)?;
-            (c, r, chosen.path.clone())
+    let (cloud, read) = match opened.read_cloud() {
+        Err(Error::Io { path, source }) => {
+            return Err(CliError::Input(format!("cannot read {}: {source}", path.display())).into())
         }
-        CloudKind::Sparse | CloudKind::NvmSparse => {
-            let rec = &cams.as_ref().expect("sparse cloud implies a model").0;
-            let c = rec.to_cloud();
-            let mut r = ReadReport::new(&chosen.path, Format::Ply);
-            r.points_in_file = c.len();
-            (c, r, chosen.path.clone())
-        }
+        r => r?,
     };
+    let label = chosen.path.clone();
     let read_s = stage.done();
 
-    // Up axis.
-    let mut up_json = json!(null);
-    let up = match (a.up, &cams) {
-        (Some(u), _) => {
-            up_json = json!({"source": "--up", "up": u});
-            Some(u)
-        }
-        (None, Some((rec, _, _))) => match frame::up_from_reconstruction(rec) {
-            Ok(cu) => {
-                let stage = Stage::start("checking the ground plane", g.quiet);
-                let gc =
-                    frame::ground_check(&cloud.positions, cloud.colors.as_deref(), &cu.vector())?;
-                stage.done();
-                let (u, src) = match (gc.agrees, gc.normal) {
-                    (true, Some(n)) => (n, "ground plane normal, oriented by the cameras"),
-                    _ => {
-                        if gc.normal.is_some() {
-                            warnings.push(format!(
-                                "ground plane normal is {:.1}° from the camera up axis: using the cameras'",
-                                gc.angle_deg.unwrap_or(f64::NAN)
-                            ));
-                        }
-                        (cu.up, "cameras")
-                    }
-                };
-                warnings.extend(cu.notes.iter().cloned());
-                up_json = json!({"source": src, "up": u, "cameras": cu, "ground": gc});
-                Some(u)
-            }
-            Err(e) => {
-                warnings.push(format!("no up axis from the cameras: {e}"));
-                None
-            }
-        },
-        (None, None) => None,
-    };
+    // Up axis: --up, else the cameras' (or the ground plane's when it agrees).
+    let stage = Stage::start("checking the ground plane", g.quiet || a.up.is_some());
+    let uc = frame::choose_up(
+        a.up,
+        cams.map(|m| &m.rec),
+        &cloud.positions,
+        cloud.colors.as_deref(),
+    )?;
+    stage.done();
+    let (up, up_json) = (uc.up, uc.report);
+    warnings.extend(uc.warnings);
     for w in &warnings {
         log::warn!("{w}");
     }
@@ -379,21 +286,13 @@ pub fn run(a: Args, g: Global) -> Result<()> {
         Some(false),
         g,
     )?;
-    let report = json!({
-        "workspace": root.display().to_string(),
-        "cloud": chosen,
-        "clouds_found": ws.clouds,
-        "sparse_model": ws.sparse_model,
-        "images_dir": ws.images_dir,
-        "database": ws.database,
-        "depth_maps": ws.depth_maps,
-        "normal_maps": ws.normal_maps,
-        "up": up_json,
-        "pipeline_up": s.result.up.map(|u| [u.x, u.y, u.z]),
-        "scale": scale,
-        "warnings": warnings,
-        "traits": t,
-    });
+    let report = opened.report_json(
+        &up_json,
+        s.result.up.map(|u| [u.x, u.y, u.z]),
+        &scale,
+        &warnings,
+        &t,
+    );
     let text = serde_json::to_string_pretty(&report)?;
     plantscan_core::io::write_atomic(&out.join(COLMAP_JSON), std::slice::from_ref(&label), |w| {
         w.write_all(text.as_bytes())?;
