@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from os import PathLike
-from typing import Any, Dict, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -43,13 +43,19 @@ __all__ = [
     "Cloud",
     "Plant",
     "Segmentation",
+    "Mesh",
     "read_cloud",
+    "read_mesh",
     "write_cloud",
     "clean",
     "segment",
     "measure",
     "measure_file",
+    "leaf_meshes",
+    "read_colmap",
+    "measure_colmap",
     "synth",
+    "synth_colmap",
     "METHODS",
     "SPECIES",
     "PlantscanError",
@@ -143,6 +149,25 @@ class Segmentation:
         return int(self.info["leaf_count"])
 
 
+@dataclass
+class Mesh:
+    """A triangle mesh (:func:`read_mesh`): ``vertices`` ``(n, 3)`` float64,
+    ``faces`` ``(m, 3)`` uint32 vertex indices, ``face_properties`` (name →
+    1-D array per face, e.g. ``leaf`` in ``leaves.ply``), vertex
+    ``colors``/``normals``/``properties`` as in :class:`Cloud`, ``info``."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    face_properties: Dict[str, np.ndarray] = field(default_factory=dict)
+    colors: Optional[np.ndarray] = None
+    normals: Optional[np.ndarray] = None
+    properties: Dict[str, np.ndarray] = field(default_factory=dict)
+    info: Dict[str, Any] = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        return f"Mesh({len(self.vertices)} vertices, {len(self.faces)} faces)"
+
+
 def _f64(a: Any, name: str) -> np.ndarray:
     if isinstance(a, Cloud):
         a = a.points
@@ -194,6 +219,22 @@ def read_cloud(path: PathArg, non_finite: str = "drop") -> Cloud:
     order, ``"refuse"`` raises :class:`InputError`.
     """
     return Cloud._from(_native.read_cloud(str(path), non_finite))
+
+
+def read_mesh(path: PathArg) -> Mesh:
+    """Reads a PLY mesh (vertices, triangles, per-face properties such as
+    the ``leaf`` of ``plantscan measure --meshes``'s ``leaves.ply``); other
+    formats give a mesh without faces."""
+    d = _native.read_mesh(str(path))
+    return Mesh(
+        vertices=d["points"],
+        faces=d["faces"],
+        face_properties=dict(d["face_properties"]),
+        colors=d.get("colors"),
+        normals=d.get("normals"),
+        properties=dict(d.get("properties") or {}),
+        info=dict(d.get("info") or {}),
+    )
 
 
 def write_cloud(
@@ -268,6 +309,7 @@ def measure(
     up: Optional[Sequence[float]] = None,
     method: str = "auto",
     clean: bool = True,
+    area: bool = True,
 ) -> Dict[str, Any]:
     """Cleans, segments and measures a cloud: the ``traits.json`` document of
     ``plantscan measure`` as a dict (``units``, ``plant`` traits, one entry
@@ -275,9 +317,13 @@ def measure(
 
     ``scale`` is centimetres per model unit, or give ``units`` (``"mm"``,
     ``"cm"``, ``"m"``); without either, lengths are in model units.
+    ``area`` (default ``True``, as the CLI) fills each leaf's ``area`` and
+    the plant's ``leaf_area`` from trimmed screened Poisson meshes
+    (units², cm² with a scale); ``area=False`` skips that stage (``plantscan
+    measure --no-area``) and leaves them ``None``.
     """
     p, c, n = _split(points, colors, normals)
-    return _native.measure(p, c, n, scale, units, _vec3(up, "up"), method, clean)
+    return _native.measure(p, c, n, scale, units, _vec3(up, "up"), method, clean, area)
 
 
 def measure_file(
@@ -288,11 +334,64 @@ def measure_file(
     up: Optional[Sequence[float]] = None,
     method: str = "auto",
     clean: bool = True,
+    area: bool = True,
 ) -> Dict[str, Any]:
     """Reads and measures a cloud file exactly as ``plantscan measure PATH``
-    does (same reader options, same pipeline); returns ``traits.json`` as a
-    dict. Errors name the file."""
-    return _native.measure_file(str(path), scale, units, _vec3(up, "up"), method, clean)
+    does (same reader options, same pipeline, leaf areas unless
+    ``area=False`` = ``--no-area``); returns ``traits.json`` as a dict.
+    Errors name the file."""
+    return _native.measure_file(
+        str(path), scale, units, _vec3(up, "up"), method, clean, area
+    )
+
+
+def leaf_meshes(
+    points: Any,
+    leaf: Any,
+    *,
+    organ: Any = None,
+    up: Optional[Sequence[float]] = None,
+    depth: Optional[int] = None,
+    trim: Optional[float] = None,
+    min_points: Optional[int] = None,
+    k: Optional[int] = None,
+    fill_holes: Optional[bool] = None,
+) -> List[Dict[str, Any]]:
+    """Per-leaf meshes and areas: a trimmed screened Poisson surface of each
+    leaf (the meshes ``plantscan measure --meshes`` writes to
+    ``leaves.ply``, and the areas in ``traits.json``).
+
+    ``leaf`` is the per-point leaf id array (uint32, ≥ 1 on leaf points) or
+    the :class:`Segmentation` :func:`segment` returned — then only its
+    organ-2 points are used and ``up`` defaults to the pipeline's up axis,
+    exactly as :func:`measure` does; ``organ`` filters the same way for
+    arrays. ``up`` (default +z) orients the normals away from the plant
+    axis. ``depth`` = octree depth 2..=10 (default: from the leaf's extent
+    and spacing), ``trim`` = relative density below which the surface is cut
+    (default 0.5), ``min_points`` (default 20; fewer → no area),
+    ``k`` neighbours for normals (default 12), ``fill_holes`` (default True).
+
+    Returns one dict per leaf id, increasing: ``id``, ``points``,
+    ``vertices`` ``(n, 3)`` float64 and ``faces`` ``(m, 3)`` uint32 (empty
+    when there is no surface), ``area`` (model units², ``None`` with a
+    ``reason``), ``untrimmed``, ``check`` (independent local-triangulation
+    area), ``difference`` (``|area - check| / area``), ``disagree``,
+    ``depth``, ``reason``.
+    """
+    if isinstance(leaf, Segmentation):
+        if organ is None:
+            organ = leaf.organ
+        if up is None:
+            up = (leaf.info.get("up") or {}).get("axis")
+        leaf = leaf.leaf
+    p = _f64(points, "points")
+    lf = np.ascontiguousarray(leaf, dtype=np.uint32)
+    og = None if organ is None else np.ascontiguousarray(organ, dtype=np.uint8)
+    if lf.ndim != 1 or (og is not None and og.ndim != 1):
+        raise InputError("leaf and organ must be 1-D arrays, one value per point")
+    return _native.leaf_meshes(
+        p, lf, og, _vec3(up, "up"), depth, trim, min_points, k, fill_holes
+    )
 
 
 def synth(
@@ -333,6 +432,89 @@ def synth(
         organ=d["organ"],
         leaf=d["leaf"],
         truth=d["truth"],
+    )
+
+
+def read_colmap(workspace: PathArg, *, cloud: bool = True) -> Dict[str, Any]:
+    """Opens a COLMAP (or VisualSFM) workspace as ``plantscan colmap`` does:
+    a workspace folder, a model folder (``sparse/0``) or an ``.nvm`` file.
+
+    Returns a dict:
+
+    * ``workspace``: what discovery found (``sparse_model``, ``images_dir``,
+      ``database``, ``depth_maps``, ``normal_maps``, ``clouds`` = every
+      candidate cloud with its kind and point count, ...);
+    * ``cloud``: the densest cloud as arrays (``points``, ``colors``,
+      ``normals``, ``properties``), ``source`` (path, kind ``Fused`` /
+      ``Pmvs`` / ``Sparse`` / ``NvmSparse``, points) and ``info``; ``None``
+      with ``cloud=False``;
+    * ``model``: where the cameras came from (``None`` without a model);
+    * ``cameras``: list of ``{id, model, width, height, params}``;
+    * ``images``: columns ``id``, ``name`` (list), ``camera_id``,
+      ``quaternion`` ``(n, 4)`` ``qw qx qy qz`` and ``translation`` ``(n, 3)``
+      of cam_from_world, ``center`` ``(n, 3)``, ``points2d``, ``points3d``
+      (observation counts);
+    * ``points3d``: columns ``id``, ``xyz`` ``(n, 3)``, ``rgb`` ``(n, 3)``
+      uint8, ``error``, ``track_length``;
+    * ``stats``: what ``colmap model_analyzer`` prints;
+    * ``up``: how the up axis was chosen (cameras, checked against the
+      cloud's ground plane; ``None`` without cameras or cloud), ``up_axis``;
+    * ``warnings``.
+    """
+    return _native.read_colmap(str(workspace), cloud)
+
+
+def measure_colmap(
+    workspace: PathArg,
+    *,
+    scale: Optional[float] = None,
+    known_distance: Optional[Sequence[str]] = None,
+    up: Optional[Sequence[float]] = None,
+    method: str = "auto",
+    clean: bool = True,
+    area: bool = True,
+) -> Dict[str, Any]:
+    """Measures a COLMAP / VisualSFM workspace exactly as ``plantscan colmap
+    WORKSPACE`` does; returns its ``colmap.json`` document (cloud used, up
+    axis and its source, scale and its source, warnings, ``traits`` = the
+    ``traits.json`` document).
+
+    SfM scale is arbitrary: give ``scale`` (cm per model unit) or
+    ``known_distance=(A, B, LENGTH)`` — ends ``"IMAGE_NAME"`` /
+    ``"image:NAME"`` (camera centre) / ``"point:ID"`` (3D point), length
+    with units, e.g. ``("img_000.jpg", "img_018.jpg", "42cm")``. ``up``
+    overrides the cameras' up axis.
+    """
+    kd = None
+    if known_distance is not None:
+        kd = tuple(str(x) for x in known_distance)
+        if len(kd) != 3:
+            raise OptionError(
+                f"invalid option `known_distance`: expected (A, B, LENGTH), got {known_distance!r}"
+            )
+    return _native.measure_colmap(
+        str(workspace), scale, kd, _vec3(up, "up"), method, clean, area
+    )
+
+
+def synth_colmap(
+    path: PathArg,
+    species: str = "tomato",
+    seed: int = 1,
+    *,
+    stage: float = 0.6,
+    points: int = 30000,
+    sparse_points: int = 800,
+    per_ring: int = 12,
+) -> Dict[str, Any]:
+    """Writes a synthetic COLMAP workspace into ``path`` (for tests and
+    tutorials): cameras on three rings (``per_ring`` each) around a
+    synthetic plant in a random frame and scale, ``sparse/0`` and
+    ``dense/sparse`` (binary), ``dense/fused.ply`` (the plant, ``points``
+    points) with ``fused.ply.vis``, ``truth.json``. Returns ``files``,
+    the true ``up`` axis and ``cm_per_unit``, and the plant ``truth``."""
+    return _native.synth_colmap(
+        str(path), species, seed, stage, points, sparse_points, per_ring
     )
 
 

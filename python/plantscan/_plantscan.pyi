@@ -51,6 +51,7 @@ def measure(
     up: Optional[Vec3] = None,
     method: str = "auto",
     clean: bool = True,
+    area: bool = True,
 ) -> Dict[str, Any]: ...
 def measure_file(
     path: str,
@@ -59,6 +60,38 @@ def measure_file(
     up: Optional[Vec3] = None,
     method: str = "auto",
     clean: bool = True,
+    area: bool = True,
+) -> Dict[str, Any]: ...
+def leaf_meshes(
+    points: F64x3,
+    leaf: npt.NDArray[np.uint32],
+    organ: Optional[npt.NDArray[np.uint8]] = None,
+    up: Optional[Vec3] = None,
+    depth: Optional[int] = None,
+    trim: Optional[float] = None,
+    min_points: Optional[int] = None,
+    k: Optional[int] = None,
+    fill_holes: Optional[bool] = None,
+) -> List[Dict[str, Any]]: ...
+def read_mesh(path: str) -> Dict[str, Any]: ...
+def read_colmap(workspace: str, cloud: bool = True) -> Dict[str, Any]: ...
+def measure_colmap(
+    workspace: str,
+    scale: Optional[float] = None,
+    known_distance: Optional[Tuple[str, str, str]] = None,
+    up: Optional[Vec3] = None,
+    method: str = "auto",
+    clean: bool = True,
+    area: bool = True,
+) -> Dict[str, Any]: ...
+def synth_colmap(
+    path: str,
+    species: str = "tomato",
+    seed: int = 1,
+    stage: float = 0.6,
+    points: int = 30000,
+    sparse_points: int = 800,
+    per_ring: int = 12,
 ) -> Dict[str, Any]: ...
 def synth(
     species: str = "tomato",

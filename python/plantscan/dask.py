@@ -24,6 +24,7 @@ PLANT_KEYS = (
     "top_above_ground",
     "leaf_count",
     "partial_leaves",
+    "leaf_area",
 )
 
 
@@ -72,7 +73,7 @@ def measure_many(
     stops the others. ``client``: a ``distributed.Client``; without one a
     ``LocalCluster(n_workers, threads_per_worker)`` is started for the call
     and closed afterwards. ``options`` go to :func:`plantscan.measure_file`
-    (``scale``, ``units``, ``up``, ``method``, ``clean``).
+    (``scale``, ``units``, ``up``, ``method``, ``clean``, ``area``).
     """
     import pandas as pd
     from distributed import Client, LocalCluster

@@ -27,6 +27,7 @@ use plantscan_core::cloud::{ColorDepth, PointCloud, PropertyValues};
 use plantscan_core::io::{self, NonFinitePolicy, PlyEncoding, ReadOptions, WriteOptions};
 use plantscan_core::pipeline::{self, SegmentPipelineOptions};
 use plantscan_core::synth::{self as core_synth, Species, SynthOptions};
+use plantscan_core::traits::PlantTraits;
 use plantscan_core::{report, Error};
 use pyo3::create_exception;
 use pyo3::exceptions::PyException;
@@ -416,25 +417,48 @@ fn scale_of(scale: Option<f64>, units: Option<&str>) -> PyResult<Option<f64>> {
 }
 
 /// Segments and measures a cloud held in `cloud`, checking Ctrl-C between
-/// the stages; returns the traits.json text.
+/// the stages; with `area`, fills the leaf areas as `plantscan measure`
+/// does (`report::fill_leaf_areas`). Returns the traits and the pipeline's
+/// up axis.
+fn measure_traits(
+    py: Python<'_>,
+    cloud: &PointCloud,
+    opts: &SegmentPipelineOptions,
+    scale: Option<f64>,
+    area: bool,
+) -> PyResult<(PlantTraits, Option<[f64; 3]>)> {
+    let r = run(py, false, || pipeline::segment_cloud(cloud, opts))?;
+    py.check_signals()?;
+    let mut t = run(py, false, || report::measure_segmented(cloud, &r, scale))?;
+    if area {
+        py.check_signals()?;
+        run(py, false, || {
+            report::fill_leaf_areas(&mut t, cloud, &r, false).map(drop)
+        })?;
+    }
+    Ok((t, r.up.map(|u| [u.x, u.y, u.z])))
+}
+
+fn to_json_text(v: &impl serde::Serialize) -> PyResult<String> {
+    serde_json::to_string_pretty(v)
+        .map_err(|e| InternalError::new_err(format!("internal error: {e}")))
+}
+
+/// [`measure_traits`] as the traits.json text.
 fn measure_cloud(
     py: Python<'_>,
     cloud: PointCloud,
     opts: SegmentPipelineOptions,
     scale: Option<f64>,
+    area: bool,
 ) -> PyResult<String> {
-    let r = run(py, false, || pipeline::segment_cloud(&cloud, &opts))?;
-    py.check_signals()?;
-    run(py, false, || {
-        let t = report::measure_segmented(&cloud, &r, scale)?;
-        serde_json::to_string_pretty(&t).map_err(|e| Error::InvalidInput(e.to_string()))
-    })
+    to_json_text(&measure_traits(py, &cloud, &opts, scale, area)?.0)
 }
 
-/// Cleans, segments and measures an in-memory cloud; returns the
-/// traits.json document as a dict.
+/// Cleans, segments and measures an in-memory cloud (leaf areas unless
+/// `area` is false); returns the traits.json document as a dict.
 #[pyfunction]
-#[pyo3(signature = (points, colors = None, normals = None, scale = None, units = None, up = None, method = "auto", clean = true))]
+#[pyo3(signature = (points, colors = None, normals = None, scale = None, units = None, up = None, method = "auto", clean = true, area = true))]
 #[allow(clippy::too_many_arguments)]
 fn measure<'py>(
     py: Python<'py>,
@@ -446,19 +470,22 @@ fn measure<'py>(
     up: Option<[f64; 3]>,
     method: &str,
     clean: bool,
+    area: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     let scale = scale_of(scale, units)?;
     let opts =
         report::pipeline_options(method, None, None, up, clean).map_err(|e| py_err(e, false))?;
     let cloud = cloud_from(points, colors, normals)?;
-    let text = measure_cloud(py, cloud, opts, scale)?;
+    let text = measure_cloud(py, cloud, opts, scale, area)?;
     json_to_py(py, &text)
 }
 
 /// Reads a file as `plantscan measure` does (non-finite rows kept in
-/// place) and measures it; returns the traits.json document as a dict.
+/// place) and measures it (leaf areas unless `area` is false); returns the
+/// traits.json document as a dict.
 #[pyfunction]
-#[pyo3(signature = (path, scale = None, units = None, up = None, method = "auto", clean = true))]
+#[pyo3(signature = (path, scale = None, units = None, up = None, method = "auto", clean = true, area = true))]
+#[allow(clippy::too_many_arguments)]
 fn measure_file<'py>(
     py: Python<'py>,
     path: PathBuf,
@@ -467,6 +494,7 @@ fn measure_file<'py>(
     up: Option<[f64; 3]>,
     method: &str,
     clean: bool,
+    area: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     let scale = scale_of(scale, units)?;
     let opts =
@@ -477,12 +505,130 @@ fn measure_file<'py>(
     };
     let (cloud, _) = run(py, false, || io::read_cloud(&path, &ropts))?;
     py.check_signals()?;
-    let text = measure_cloud(py, cloud, opts, scale).map_err(|e| {
+    let text = measure_cloud(py, cloud, opts, scale, area).map_err(|e| {
         // Name the file, as the CLI does.
         let msg = format!("{}: {}", path.display(), e.value(py));
         PyErr::from_type(e.get_type(py), msg)
     })?;
     json_to_py(py, &text)
+}
+
+/// Per-leaf trimmed screened Poisson meshes and areas
+/// (`plantscan_core::mesh::leaf_areas`, the code behind `plantscan measure
+/// --meshes`): the points with a leaf id ≥ 1 (and organ 2 when `organ` is
+/// given), `up` = the plant's up axis (normalised; default +z). Returns one
+/// dict per leaf, increasing id: `id`, `points`, `vertices` (m×3 float64),
+/// `faces` (k×3 uint32), `area` / `untrimmed` / `check` (the local
+/// triangulation cross-check) / `difference` / `disagree`, `depth`,
+/// `reason` (why `area` is None, or a remark).
+#[pyfunction]
+#[pyo3(signature = (points, leaf, organ = None, up = None, depth = None, trim = None, min_points = None, k = None, fill_holes = None))]
+#[allow(clippy::too_many_arguments)]
+fn leaf_meshes<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'_, f64>,
+    leaf: PyReadonlyArray1<'_, u32>,
+    organ: Option<PyReadonlyArray1<'_, u8>>,
+    up: Option<[f64; 3]>,
+    depth: Option<u32>,
+    trim: Option<f64>,
+    min_points: Option<usize>,
+    k: Option<usize>,
+    fill_holes: Option<bool>,
+) -> PyResult<Bound<'py, PyList>> {
+    use plantscan_core::mesh::{leaf_areas, AreaOptions};
+    let pos = read_rows(&points, "points", Point3::new)?;
+    let leaf = leaf.as_array();
+    let organ = organ.as_ref().map(|o| o.as_array());
+    for (what, n) in [
+        ("leaf", Some(leaf.len())),
+        ("organ", organ.map(|o| o.len())),
+    ] {
+        if let Some(n) = n.filter(|&n| n != pos.len()) {
+            return Err(InputError::new_err(format!(
+                "{what} has {n} values for {} points",
+                pos.len()
+            )));
+        }
+    }
+    let u = Vector3::from(up.unwrap_or([0.0, 0.0, 1.0]));
+    let un = u.norm();
+    if !(un.is_finite() && un > 0.0) {
+        return Err(OptionError::new_err(format!(
+            "invalid option `up`: must be a finite non-zero vector, got {:?}",
+            [u.x, u.y, u.z]
+        )));
+    }
+    let u = u / un;
+    let d = AreaOptions::default();
+    let mut opts = AreaOptions {
+        depth,
+        keep_meshes: true,
+        min_points: min_points.unwrap_or(d.min_points),
+        k: k.unwrap_or(d.k),
+        ..d
+    };
+    if let Some(t) = trim {
+        opts.trim.threshold = t;
+    }
+    if let Some(f) = fill_holes {
+        opts.trim.fill_holes = f;
+    }
+    opts.validate().map_err(|e| py_err(e, false))?;
+    // The points `report::fill_leaf_areas` takes: labelled leaf points,
+    // finite coordinates.
+    let (mut lp, mut ll) = (Vec::new(), Vec::new());
+    for (i, p) in pos.iter().enumerate() {
+        let is_leaf = organ.is_none_or(|o| o[i] == plantscan_core::segment::ORGAN_LEAF);
+        if is_leaf && leaf[i] >= 1 && p.iter().all(|c| c.is_finite()) {
+            lp.push(*p);
+            ll.push(leaf[i]);
+        }
+    }
+    drop(pos);
+    let areas = run(py, false, || leaf_areas(&lp, &ll, u, &opts))?;
+    let out = PyList::empty(py);
+    for la in areas {
+        let d = PyDict::new(py);
+        d.set_item("id", la.id)?;
+        d.set_item("points", la.points)?;
+        let (v, f) = match la.mesh {
+            Some(m) => (m.vertices.positions, m.faces),
+            None => (Vec::new(), Vec::new()),
+        };
+        d.set_item("vertices", rows3::<_, f64>(py, v)?)?;
+        d.set_item("faces", rows3::<_, u32>(py, f)?)?;
+        d.set_item("area", la.area)?;
+        d.set_item("untrimmed", la.untrimmed)?;
+        d.set_item("check", la.check)?;
+        d.set_item("difference", la.difference)?;
+        d.set_item("disagree", la.disagree)?;
+        d.set_item("depth", la.depth)?;
+        d.set_item("reason", la.reason)?;
+        out.append(d)?;
+    }
+    Ok(out)
+}
+
+/// Reads a mesh (PLY with faces; other formats give no faces): a cloud
+/// dict for the vertices plus `faces` (k×3 uint32) and `face_properties`
+/// (name → 1-D array, e.g. the per-face `leaf` of `leaves.ply`).
+#[pyfunction]
+fn read_mesh<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
+    let (m, rep) = run(py, false, || io::read_mesh(&path, &ReadOptions::default()))?;
+    let d = cloud_to_py(py, m.vertices)?;
+    d.set_item("faces", rows3::<_, u32>(py, m.faces)?)?;
+    let props = PyDict::new(py);
+    for p in m.face_properties {
+        props.set_item(p.name, property_to_py(py, p.values))?;
+    }
+    d.set_item("face_properties", props)?;
+    let info = PyDict::new(py);
+    info.set_item("path", &rep.path)?;
+    info.set_item("format", rep.format.to_string())?;
+    info.set_item("warnings", rep.warnings)?;
+    d.set_item("info", info)?;
+    Ok(d)
 }
 
 /// Synthesizes a plant with exact ground truth; returns a dict with the
@@ -542,6 +688,262 @@ fn synth<'py>(
     Ok(d)
 }
 
+/// The sparse model as Python objects: cameras (list of dicts), images and
+/// points3D (dicts of numpy columns).
+fn model_to_py<'py>(
+    py: Python<'py>,
+    rec: &plantscan_colmap::Reconstruction,
+    d: &Bound<'py, PyDict>,
+) -> PyResult<()> {
+    let cams = PyList::empty(py);
+    for c in rec.cameras.values() {
+        let cd = PyDict::new(py);
+        cd.set_item("id", c.id)?;
+        cd.set_item("model", c.model.name())?;
+        cd.set_item("width", c.width)?;
+        cd.set_item("height", c.height)?;
+        cd.set_item("params", PyArray1::from_vec(py, c.params.clone()))?;
+        cams.append(cd)?;
+    }
+    d.set_item("cameras", cams)?;
+    let im = PyDict::new(py);
+    let ims: Vec<_> = rec.images.values().collect();
+    let ids: Vec<u32> = ims.iter().map(|i| i.id).collect();
+    let names: Vec<&str> = ims.iter().map(|i| i.name.as_str()).collect();
+    let cam_ids: Vec<u32> = ims.iter().map(|i| i.camera_id).collect();
+    let q: Vec<f64> = ims.iter().flat_map(|i| i.cam_from_world.q).collect();
+    let t: Vec<[f64; 3]> = ims.iter().map(|i| i.cam_from_world.t).collect();
+    let c: Vec<Point3<f64>> = ims.iter().map(|i| i.cam_from_world.center()).collect();
+    let n2: Vec<u32> = ims.iter().map(|i| i.points2d.len() as u32).collect();
+    let n3: Vec<u32> = ims.iter().map(|i| i.num_points3d() as u32).collect();
+    im.set_item("id", PyArray1::from_vec(py, ids))?;
+    im.set_item("name", PyList::new(py, names)?)?;
+    im.set_item("camera_id", PyArray1::from_vec(py, cam_ids))?;
+    let qa = Array2::from_shape_vec((ims.len(), 4), q)
+        .map_err(|e| InternalError::new_err(format!("internal error: {e}")))?;
+    im.set_item("quaternion", PyArray2::from_owned_array(py, qa))?;
+    im.set_item("translation", rows3::<_, f64>(py, t)?)?;
+    im.set_item("center", rows3::<_, f64>(py, c)?)?;
+    im.set_item("points2d", PyArray1::from_vec(py, n2))?;
+    im.set_item("points3d", PyArray1::from_vec(py, n3))?;
+    d.set_item("images", im)?;
+    let pd = PyDict::new(py);
+    let pts: Vec<_> = rec.points3d.iter().collect();
+    pd.set_item(
+        "id",
+        PyArray1::from_vec(py, pts.iter().map(|(id, _)| **id).collect()),
+    )?;
+    pd.set_item(
+        "xyz",
+        rows3::<_, f64>(py, pts.iter().map(|(_, p)| p.xyz).collect())?,
+    )?;
+    pd.set_item(
+        "rgb",
+        rows3::<_, u8>(py, pts.iter().map(|(_, p)| p.rgb).collect())?,
+    )?;
+    pd.set_item(
+        "error",
+        PyArray1::from_vec(py, pts.iter().map(|(_, p)| p.error).collect()),
+    )?;
+    pd.set_item(
+        "track_length",
+        PyArray1::from_vec(py, pts.iter().map(|(_, p)| p.track.len() as u32).collect()),
+    )?;
+    d.set_item("points3d", pd)?;
+    Ok(())
+}
+
+/// Opens a COLMAP / VisualSFM workspace as `plantscan colmap` does
+/// (discovery, densest cloud, cameras, up axis from the cameras checked
+/// against the ground plane). Returns a dict: `workspace` (what discovery
+/// found), `model` (where the cameras came from, or None), `cloud` (the
+/// chosen cloud's arrays + `source` + `info`; None unless `cloud`),
+/// `cameras`, `images`, `points3d`, `stats` (model_analyzer), `up`,
+/// `up_axis`, `warnings`.
+#[pyfunction]
+#[pyo3(signature = (workspace, cloud = true))]
+fn read_colmap<'py>(
+    py: Python<'py>,
+    workspace: PathBuf,
+    cloud: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    use plantscan_colmap::{frame, workspace as ws, ModelStats};
+    let (opened, read, up) = run(py, false, || {
+        let o = ws::open_workspace(&workspace)?;
+        let read = if cloud || o.model.is_none() {
+            Some(o.read_cloud()?)
+        } else {
+            None
+        };
+        let up = match (&o.model, &read) {
+            (Some(m), Some((c, _))) => Some(frame::choose_up(
+                None,
+                Some(&m.rec),
+                &c.positions,
+                c.colors.as_deref(),
+            )?),
+            _ => None,
+        };
+        Ok((o, read.filter(|_| cloud), up))
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("workspace", value_to_py(py, &opened.workspace)?)?;
+    let mut warnings = opened.warnings.clone();
+    match read {
+        Some((c, rep)) => {
+            let cd = cloud_to_py(py, c)?;
+            cd.set_item("source", value_to_py(py, &opened.chosen)?)?;
+            let info = PyDict::new(py);
+            info.set_item("path", &rep.path)?;
+            info.set_item("format", rep.format.to_string())?;
+            info.set_item("points_in_file", rep.points_in_file)?;
+            info.set_item("warnings", rep.warnings)?;
+            cd.set_item("info", info)?;
+            d.set_item("cloud", cd)?;
+        }
+        None => d.set_item("cloud", py.None())?,
+    }
+    match &opened.model {
+        Some(m) => {
+            d.set_item("model", &m.from)?;
+            model_to_py(py, &m.rec, &d)?;
+            d.set_item("stats", value_to_py(py, &ModelStats::of(&m.rec))?)?;
+        }
+        None => {
+            for k in ["model", "stats", "cameras", "images", "points3d"] {
+                d.set_item(k, py.None())?;
+            }
+        }
+    }
+    match up {
+        Some(u) => {
+            d.set_item("up", value_to_py(py, &u.report)?)?;
+            d.set_item("up_axis", u.up)?;
+            warnings.extend(u.warnings);
+        }
+        None => {
+            d.set_item("up", py.None())?;
+            d.set_item("up_axis", py.None())?;
+        }
+    }
+    d.set_item("warnings", warnings)?;
+    Ok(d)
+}
+
+/// Measures a COLMAP / VisualSFM workspace as `plantscan colmap` does and
+/// returns its `colmap.json` document: the densest cloud, the up axis from
+/// the cameras (or `up`), the scale from `scale` (cm per model unit) or
+/// `known_distance` (`(A, B, LENGTH)` as on the command line), leaf areas
+/// unless `area` is false.
+#[pyfunction]
+#[pyo3(signature = (workspace, scale = None, known_distance = None, up = None, method = "auto", clean = true, area = true))]
+#[allow(clippy::too_many_arguments)]
+fn measure_colmap<'py>(
+    py: Python<'py>,
+    workspace: PathBuf,
+    scale: Option<f64>,
+    known_distance: Option<(String, String, String)>,
+    up: Option<[f64; 3]>,
+    method: &str,
+    clean: bool,
+    area: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    use plantscan_colmap::frame::{self, KnownDistance, ScaleInfo};
+    use plantscan_colmap::workspace as ws;
+    let err = |e| py_err(e, false);
+    if scale.is_some() && known_distance.is_some() {
+        return Err(OptionError::new_err(
+            "invalid option `scale`: give scale or known_distance, not both",
+        ));
+    }
+    let kd = known_distance
+        .map(|(a, b, l)| KnownDistance::parse(&a, &b, &l))
+        .transpose()
+        .map_err(err)?;
+    let given = scale.map(ScaleInfo::given).transpose().map_err(err)?;
+    let (opened, cloud, scale, uc) = run(py, false, || {
+        let o = ws::open_workspace(&workspace)?;
+        let scale = match (&kd, &o.model) {
+            (Some(kd), Some(m)) => frame::scale_from_known_distance(&m.rec, kd)?,
+            (Some(_), None) => {
+                return Err(Error::option(
+                    "known-distance",
+                    "needs a sparse model or .nvm (camera centres / 3D points)",
+                ))
+            }
+            (None, _) => given.unwrap_or_else(ScaleInfo::unknown),
+        };
+        let (cloud, _) = o.read_cloud()?;
+        let uc = frame::choose_up(
+            up,
+            o.model.as_ref().map(|m| &m.rec),
+            &cloud.positions,
+            cloud.colors.as_deref(),
+        )?;
+        Ok((o, cloud, scale, uc))
+    })?;
+    py.check_signals()?;
+    let opts = report::pipeline_options(method, None, None, uc.up, clean).map_err(err)?;
+    let label = opened.chosen.path.display().to_string();
+    let (t, pipeline_up) = measure_traits(py, &cloud, &opts, scale.cm_per_unit, area)
+        .map_err(|e| PyErr::from_type(e.get_type(py), format!("{label}: {}", e.value(py))))?;
+    let mut warnings = opened.warnings.clone();
+    warnings.extend(uc.warnings.iter().cloned());
+    let doc = opened.report_json(&uc.report, pipeline_up, &scale, &warnings, &t);
+    json_to_py(py, &to_json_text(&doc)?)
+}
+
+/// Writes a synthetic COLMAP workspace (`plantscan_colmap::synthetic`):
+/// cameras on rings around a synthetic plant in a random frame and scale,
+/// `sparse/0`, `dense/fused.ply` (+ `.vis`), `truth.json`. Returns the
+/// files written, the true up axis and cm per model unit, and the truth.
+#[pyfunction]
+#[pyo3(signature = (path, species = "tomato", seed = 1, stage = 0.6, points = 30000, sparse_points = 800, per_ring = 12))]
+#[allow(clippy::too_many_arguments)]
+fn synth_colmap<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    species: &str,
+    seed: u64,
+    stage: f64,
+    points: usize,
+    sparse_points: usize,
+    per_ring: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    use plantscan_colmap::synthetic::{
+        synthetic_model, write_synthetic_workspace, SyntheticOptions,
+    };
+    let sp: Species = species.parse().map_err(|e| py_err(e, false))?;
+    if !stage.is_finite() || !(0.0..=1.0).contains(&stage) {
+        return Err(OptionError::new_err(format!(
+            "invalid option `stage`: must be in [0, 1], got {stage}"
+        )));
+    }
+    let mut plant = SynthOptions::preset(sp, stage);
+    plant.seed = seed;
+    plant.transform = Some(core_synth::Similarity::random(seed + 100));
+    plant.target_points = Some(points);
+    plant.validate().map_err(|e| py_err(e, false))?;
+    let o = SyntheticOptions {
+        plant,
+        points: sparse_points,
+        per_ring,
+        seed,
+        ..Default::default()
+    };
+    let (m, files) = run(py, true, || {
+        let m = synthetic_model(&o)?;
+        let files = write_synthetic_workspace(&path, &m)?;
+        Ok((m, files))
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("files", files)?;
+    d.set_item("up", [m.up.x, m.up.y, m.up.z])?;
+    d.set_item("cm_per_unit", m.cm_per_unit)?;
+    d.set_item("truth", value_to_py(py, &m.plant.truth)?)?;
+    Ok(d)
+}
+
 /// Names of the segmentation methods and the synthetic species.
 #[pyfunction]
 fn names<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
@@ -570,7 +972,12 @@ fn _plantscan(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(segment, m)?)?;
     m.add_function(wrap_pyfunction!(measure, m)?)?;
     m.add_function(wrap_pyfunction!(measure_file, m)?)?;
+    m.add_function(wrap_pyfunction!(leaf_meshes, m)?)?;
+    m.add_function(wrap_pyfunction!(read_mesh, m)?)?;
     m.add_function(wrap_pyfunction!(synth, m)?)?;
+    m.add_function(wrap_pyfunction!(synth_colmap, m)?)?;
+    m.add_function(wrap_pyfunction!(read_colmap, m)?)?;
+    m.add_function(wrap_pyfunction!(measure_colmap, m)?)?;
     m.add_function(wrap_pyfunction!(names, m)?)?;
     Ok(())
 }

@@ -92,11 +92,13 @@ def test_segment_methods_and_options():
         plantscan.segment(a.points, method="nope")
 
 
-@pytest.mark.parametrize("extra", [[], ["--units", "mm"], ["--scale", "0.5", "--up", "0,0,1"]])
+@pytest.mark.parametrize(
+    "extra",
+    [[], ["--units", "mm"], ["--scale", "0.5", "--up", "0,0,1"], ["--no-area"]],
+)
 def test_measure_equals_cli(plant_files, cli, tmp_path, untimed, extra):
     f = plant_files["maize"]
-    # Leaf areas (screened Poisson) are not in the Python module yet.
-    cli("-q", "measure", f, "--out", tmp_path, "--no-area", *extra)
+    cli("-q", "measure", f, "--out", tmp_path, *extra)
     want = json.loads((tmp_path / "traits.json").read_text())
     kw = {}
     if "--units" in extra:
@@ -104,11 +106,30 @@ def test_measure_equals_cli(plant_files, cli, tmp_path, untimed, extra):
     if "--scale" in extra:
         kw["scale"] = 0.5
         kw["up"] = (0, 0, 1)
+    if "--no-area" in extra:
+        kw["area"] = False
     assert untimed(plantscan.measure_file(f, **kw)) == untimed(want)
     c = plantscan.read_cloud(f)
     got = plantscan.measure(c.points, c.colors, c.normals, **kw)
     assert untimed(got) == untimed(want)
     assert want["plant"]["leaf_count"] >= 1
+    areas = [l["area"] for l in got["leaves"]]
+    if kw.get("area", True):
+        # Leaf areas are filled (most leaves get one), and they add up.
+        assert sum(a is not None for a in areas) >= len(areas) - 1 >= 0
+        assert got["plant"]["leaf_area"] == pytest.approx(
+            sum(a for a in areas if a is not None), rel=1e-12
+        )
+    else:
+        assert set(areas) == {None} and got["plant"]["leaf_area"] is None
+
+
+def test_measure_area_scales_with_units(plant_files):
+    f = plant_files["maize"]
+    cm = plantscan.measure_file(f, units="cm")
+    mm = plantscan.measure_file(f, units="mm")
+    # Same cloud, declared in mm: areas are 0.1² of the cm ones.
+    assert mm["plant"]["leaf_area"] == pytest.approx(0.01 * cm["plant"]["leaf_area"], rel=1e-9)
 
 
 def test_errors_carry_the_core_message(tmp_path):
@@ -170,4 +191,65 @@ def test_keyboard_interrupt_propagates_and_module_still_works():
         plantscan.measure(a.points, a.colors)
         time.sleep(10)  # reached only if the call ignored Ctrl-C and finished first
     timer.cancel()
-    assert plantscan.measure(a.points[:20000], a.colors[:20000])["units"] == "model units"
+    got = plantscan.measure(a.points[:20000], a.colors[:20000], area=False)
+    assert got["units"] == "model units"
+
+
+def _sig10(x):
+    return x if x is None else f"{x:.9e}"
+
+
+def test_leaf_meshes_equal_cli_meshes(plant_files, cli, tmp_path):
+    f = plant_files["tomato"]
+    cli("-q", "measure", f, "--out", tmp_path, "--meshes")
+    want = json.loads((tmp_path / "traits.json").read_text())
+    ply = plantscan.read_mesh(tmp_path / "leaves.ply")
+    assert ply.faces.dtype == np.uint32 and ply.faces.shape[1] == 3
+    c = plantscan.read_cloud(f, non_finite="keep")
+    seg = plantscan.segment(c.points, c.colors)
+    leaves = plantscan.leaf_meshes(c, seg)
+    assert [l["id"] for l in leaves] == [l["id"] for l in want["leaves"]]
+    by_id = {l["id"]: l for l in want["leaves"]}
+    base = 0
+    for lm in leaves:
+        assert lm["vertices"].dtype == np.float64 and lm["faces"].dtype == np.uint32
+        assert _sig10(lm["area"]) == _sig10(by_id[lm["id"]]["area"])
+        # leaves.ply concatenates the leaf meshes in id order, with a per-face leaf id.
+        sel = ply.face_properties["leaf"] == lm["id"]
+        np.testing.assert_array_equal(ply.faces[sel] - base, lm["faces"])
+        n = len(lm["vertices"])
+        np.testing.assert_allclose(ply.vertices[base:base + n], lm["vertices"], rtol=1e-12)
+        base += n
+        if lm["area"] is None:
+            assert lm["reason"] and len(lm["faces"]) == 0
+        else:
+            # The area is the sum of the mesh's triangle areas.
+            v = lm["vertices"][lm["faces"].astype(np.int64)]
+            tri = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
+            assert tri.sum() == pytest.approx(lm["area"], rel=1e-9)
+            assert lm["check"] is not None and lm["depth"] >= 2
+    assert base == len(ply.vertices)
+    assert sum(1 for l in leaves if l["area"] is not None) >= 1
+
+
+def test_leaf_meshes_degenerate_leaf_has_a_reason():
+    a = plantscan.synth("maize", seed=3, points=8000)
+    # Truth labels for the real leaves, plus a leaf of 10 collinear points.
+    line = np.column_stack([np.linspace(0, 1, 10), np.zeros(10), np.full(10, 5.0)])
+    pts = np.vstack([a.points, line])
+    leaf = np.concatenate([np.where(a.organ == 2, a.leaf, 0), np.full(10, 99)]).astype(np.uint32)
+    out = {l["id"]: l for l in plantscan.leaf_meshes(pts, leaf, up=(0, 0, 1))}
+    assert out[99]["area"] is None and "too few points" in out[99]["reason"]
+    assert out[99]["faces"].shape == (0, 3) and out[99]["vertices"].shape == (0, 3)
+    real = [l for i, l in out.items() if i != 99]
+    assert len(real) == a.truth["leaf_count"]
+    assert sum(l["area"] is not None for l in real) >= len(real) - 1
+    # With fewer points allowed, the same leaf is refused for being a line.
+    few = plantscan.leaf_meshes(line, np.full(10, 1, dtype=np.uint32), min_points=5)
+    assert few[0]["area"] is None and "collinear" in few[0]["reason"]
+    with pytest.raises(plantscan.OptionError, match="depth"):
+        plantscan.leaf_meshes(line, np.ones(10, dtype=np.uint32), depth=42)
+    with pytest.raises(plantscan.OptionError, match="up"):
+        plantscan.leaf_meshes(line, np.ones(10, dtype=np.uint32), up=(0, 0, 0))
+    with pytest.raises(plantscan.InputError, match="leaf has 3 values"):
+        plantscan.leaf_meshes(line, np.ones(3, dtype=np.uint32))
