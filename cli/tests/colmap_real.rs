@@ -143,10 +143,17 @@ fn plantscan_stats(dir: &Path) -> ModelStats {
     }
 }
 
-fn tmp() -> (tempfile::TempDir, PathBuf) {
+/// A scratch folder, removed after the test unless `PLANTSCAN_KEEP_TMP` is
+/// set (then its path is printed, for looking at what COLMAP made).
+fn tmp() -> (Option<tempfile::TempDir>, PathBuf) {
     let d = tempfile::tempdir().unwrap();
     let p = d.path().to_path_buf();
-    (d, p)
+    if std::env::var_os("PLANTSCAN_KEEP_TMP").is_some() {
+        eprintln!("keeping {}", p.display());
+        let _ = d.keep();
+        return (None, p);
+    }
+    (Some(d), p)
 }
 
 #[test]

@@ -446,18 +446,35 @@ pub fn measure(input: &TraitsInput, opts: &TraitsOptions) -> Result<PlantTraits>
     let mut highest: Option<(f64, u32, Point3<f64>, bool)> = None;
     let mut spacings = Vec::new();
     let mut sigmas = Vec::new();
-    for ((id, pts), (m, th)) in leaf_list.iter().zip(&measured) {
-        spacings.extend(m.spacing);
-        sigmas.extend(m.sigma);
-        let att = stem_model.as_ref().and_then(|sm| {
+    let atts: Vec<Option<stem::Attachment>> = measured
+        .iter()
+        .map(|(m, th)| {
+            let sm = stem_model.as_ref()?;
             let b = m.stipule.or(th.stipule)?;
             sm.attachment(&b, stem_index.as_ref()?)
-        });
+        })
+        .collect();
+    // An unsure attachment (base away from the stem) still counts when the
+    // base is no farther than the petioles this plant's sure leaves show
+    // (a petiole the stem labels missed); farther ones are left out of
+    // stem height unless no leaf is sure.
+    let reach_bound = 1.25
+        * atts
+            .iter()
+            .flatten()
+            .filter(|a| a.sure)
+            .map(|a| a.reach)
+            .fold(0.0, f64::max);
+    let trusted = |a: &stem::Attachment| a.sure || a.reach <= reach_bound;
+    for (((id, pts), (m, th)), att) in leaf_list.iter().zip(&measured).zip(&atts) {
+        let att = *att;
+        spacings.extend(m.spacing);
+        sigmas.extend(m.sigma);
         if let Some(a) = att {
-            // Sure attachments outrank unsure ones; the highest wins.
-            let key = (a.sure, a.s);
+            // Trusted attachments outrank the others; the highest wins.
+            let key = (trusted(&a), a.s);
             if highest.is_none_or(|x| (key.0 && !x.3) || (key.0 == x.3 && key.1 > x.0)) {
-                highest = Some((a.s, **id, a.point, a.sure));
+                highest = Some((a.s, **id, a.point, key.0));
             }
         }
         let c = pts.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / pts.len() as f64;
@@ -467,7 +484,7 @@ pub fn measure(input: &TraitsInput, opts: &TraitsOptions) -> Result<PlantTraits>
         };
         let mut leaf_notes = m.notes.clone();
         leaf_notes.extend(th.notes.iter().cloned());
-        if att.is_some_and(|a| !a.sure) {
+        if att.is_some_and(|a| !trusted(&a)) {
             leaf_notes.push(
                 "attachment: the leaf's base is away from the stem (projected; unsure)".into(),
             );

@@ -317,6 +317,7 @@ impl StemModel {
             Attachment {
                 s,
                 point: q,
+                reach: (b - q).norm(),
                 sure: (p - q).norm() <= near,
             }
         };
@@ -382,9 +383,11 @@ impl StemModel {
         if d > 3.0 * self.radius + 5.0 * self.spacing {
             return Some(direct(&cents[0]));
         }
+        let point = self.line.point_at(s);
         Some(Attachment {
             s,
-            point: self.line.point_at(s),
+            point,
+            reach: (b - point).norm(),
             sure: true,
         })
     }
@@ -397,6 +400,8 @@ pub(crate) struct Attachment {
     pub s: f64,
     /// The point on the centreline.
     pub point: Point3<f64>,
+    /// Distance from the leaf's base to `point` (a petiole's span).
+    pub reach: f64,
     /// The leaf's base or petiole reaches the stem there (else a projection
     /// of a base far from the stem).
     pub sure: bool,
