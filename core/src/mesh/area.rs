@@ -402,6 +402,37 @@ mod tests {
     }
 
     #[test]
+    fn leaf_area_is_bit_identical_with_one_and_two_threads() {
+        // A bent sheet: normals, Poisson, trimming and the cross-check.
+        let pts: Vec<Point3<f64>> = square(90, 6.0)
+            .into_iter()
+            .map(|p| Point3::new(p.x, p.y, 0.05 * p.x * p.x))
+            .collect();
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                leaf_area(
+                    1,
+                    &pts,
+                    Point3::origin(),
+                    Vector3::z(),
+                    &AreaOptions::default(),
+                )
+                .unwrap()
+            })
+        };
+        let (a, b) = (run(1), run(2));
+        let bits = |x: Option<f64>| x.map(f64::to_bits);
+        assert!(a.area.is_some());
+        assert_eq!(bits(a.area), bits(b.area));
+        assert_eq!(bits(a.untrimmed), bits(b.untrimmed));
+        assert_eq!(bits(a.check), bits(b.check));
+    }
+
+    #[test]
     fn degenerate_leaves_have_no_area_and_a_reason() {
         let o = AreaOptions::default();
         let few: Vec<Point3<f64>> = (0..10)

@@ -79,6 +79,13 @@ pub struct PoissonOptions {
     /// Largest number of iterations on the complete (coarse) levels.
     /// Default 300.
     pub cg_max_full: usize,
+    /// Extract the closure far from the samples (blocks of the first
+    /// sparse level that the density does not reach) coarsely: the contour
+    /// on each block's boundary, on the finest lattice, closed by a fan per
+    /// loop. Still watertight, far fewer faces; the trimmed surface is the
+    /// same. `false`: marching tetrahedra on every finest cube. Default
+    /// true.
+    pub coarse_closure: bool,
 }
 
 impl Default for PoissonOptions {
@@ -92,6 +99,7 @@ impl Default for PoissonOptions {
             cg_iterations: 24,
             cg_tolerance: 1e-5,
             cg_max_full: 300,
+            coarse_closure: true,
         }
     }
 }
@@ -313,6 +321,21 @@ fn dilate(res: u32, seeds: &[[u32; 3]]) -> Vec<[u32; 3]> {
     out
 }
 
+/// Morton (Z-order) key of a cell: the bits of x, y, z interleaved.
+#[inline]
+fn morton(c: [u32; 3]) -> u64 {
+    let spread = |v: u32| -> u64 {
+        let mut x = v as u64 & 0x1f_ffff;
+        x = (x | (x << 32)) & 0x1f_0000_0000_ffff;
+        x = (x | (x << 16)) & 0x1f_0000_ff00_00ff;
+        x = (x | (x << 8)) & 0x100f_00f0_0f00_f00f;
+        x = (x | (x << 4)) & 0x10c3_0c30_c30c_30c3;
+        x = (x | (x << 2)) & 0x1249_2492_4924_9249;
+        x
+    };
+    spread(c[0]) | (spread(c[1]) << 1) | (spread(c[2]) << 2)
+}
+
 #[inline]
 fn lin_key(n: &[u32; 3]) -> u64 {
     ((n[2] as u64) << 42) | ((n[1] as u64) << 21) | n[0] as u64
@@ -430,6 +453,98 @@ fn bin_samples(l: &Level, samples: &[Sample]) -> (Vec<u32>, Vec<u32>) {
     (start, order)
 }
 
+/// The cell (by its minimum corner) of a level with `res` cells per axis
+/// that has node `n` as its corner `e`; `None` outside the lattice.
+#[inline]
+fn cell_at_corner(n: [u32; 3], e: usize, res: i64) -> Option<[i64; 3]> {
+    let m: [i64; 3] = std::array::from_fn(|k| n[k] as i64 - bit(e, k) as i64);
+    (!m.iter().any(|&c| c < 0 || c >= res)).then_some(m)
+}
+
+/// Calls `f(e, w, s)` for every sample `s` in the (up to 8) cells of level
+/// `l` that have active node `i` as their corner `e`, with `w` the
+/// trilinear weights of `s` in that cell (so `w[e]` is the weight of node
+/// `i`). The one stencil loop of the splats (normal field and
+/// density).
+#[inline]
+fn for_each_cell_sample(
+    l: &Level,
+    bins: &(Vec<u32>, Vec<u32>),
+    samples: &[Sample],
+    i: usize,
+    mut f: impl FnMut(usize, &[f64; 8], &Sample),
+) {
+    let (start, order) = bins;
+    let res = l.res as i64;
+    for e in 0..8 {
+        let Some(m) = cell_at_corner(l.coords[i], e, res) else {
+            continue;
+        };
+        let cn = l.nbr[i][offset_index(
+            -(bit(e, 0) as i32),
+            -(bit(e, 1) as i32),
+            -(bit(e, 2) as i32),
+        )];
+        if cn == NONE {
+            continue;
+        }
+        for &si in &order[start[cn as usize] as usize..start[cn as usize + 1] as usize] {
+            let s = &samples[si as usize];
+            let t: [f64; 3] =
+                std::array::from_fn(|k| (s.p[k] * l.res as f64 - m[k] as f64).clamp(0.0, 1.0));
+            f(e, &trilinear(t), s);
+        }
+    }
+}
+
+/// Index of the pair `(a, b)` of cell corners in a packed symmetric 8×8.
+#[inline]
+fn sym8(a: usize, b: usize) -> usize {
+    let (i, j) = if a <= b { (a, b) } else { (b, a) };
+    i * 8 - i * (i + 1) / 2 + j
+}
+
+/// Per cell of level `l` that holds samples (named by its minimum-corner
+/// node), the packed symmetric screening matrix
+/// `α Σ_s a_s φ_a(s) φ_b(s)` over its 8 corners, and for every stored node
+/// the index of its cell's matrix ([`NONE`]: no samples).
+fn screening_per_cell(
+    l: &Level,
+    bins: &(Vec<u32>, Vec<u32>),
+    samples: &[Sample],
+    alpha: f64,
+) -> (Vec<[f64; 36]>, Vec<u32>) {
+    let (start, order) = bins;
+    let cells: Vec<u32> = (0..l.coords.len() as u32)
+        .filter(|&c| start[c as usize + 1] > start[c as usize])
+        .collect();
+    let mats: Vec<[f64; 36]> = cells
+        .par_iter()
+        .map(|&c| {
+            let m = l.coords[c as usize];
+            let mut acc = [0.0; 36];
+            for &si in &order[start[c as usize] as usize..start[c as usize + 1] as usize] {
+                let s = &samples[si as usize];
+                let t: [f64; 3] =
+                    std::array::from_fn(|k| (s.p[k] * l.res as f64 - m[k] as f64).clamp(0.0, 1.0));
+                let w = trilinear(t);
+                for a in 0..8 {
+                    let wa = alpha * s.w * w[a];
+                    for b in a..8 {
+                        acc[sym8(a, b)] += wa * w[b];
+                    }
+                }
+            }
+            acc
+        })
+        .collect();
+    let mut of = vec![NONE; l.coords.len()];
+    for (k, &c) in cells.iter().enumerate() {
+        of[c as usize] = k as u32;
+    }
+    (mats, of)
+}
+
 /// A set of at most 8 weighted lattice nodes of one level.
 #[derive(Clone, Copy)]
 struct Frontier {
@@ -540,25 +655,32 @@ fn point_value(levels: &[Level], li: usize, p: &[f64; 3]) -> f64 {
     eval_frontier(levels, li, f)
 }
 
+/// Chunk length of the parallel reductions. Fixed, so that every sum is
+/// split the same way whatever the number of threads.
+const CHUNK: usize = 4096;
+
+/// `a · b`, bit-identical for any number of threads (fixed chunking, the
+/// chunk sums collected and added in order).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.par_chunks(4096)
-        .zip(b.par_chunks(4096))
+    let parts: Vec<f64> = a
+        .par_chunks(CHUNK)
+        .zip(b.par_chunks(CHUNK))
         .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>())
-        .sum()
+        .collect();
+    parts.iter().sum()
 }
 
-fn matvec(rows: &[[f32; 27]], nbr: &[[u32; 27]], n_active: usize, x: &[f64], y: &mut [f64]) {
+/// `y = A x` for the active block; `cols` name the columns with every
+/// absent or inactive neighbour pointing at `x[n]`, which is 0 (no
+/// branch in the inner loop).
+fn matvec(rows: &[[f32; 27]], cols: &[[u32; 27]], x: &[f64], y: &mut [f64]) {
     y.par_chunks_mut(1024).enumerate().for_each(|(ci, ys)| {
         let base = ci * 1024;
         for (k, yi) in ys.iter_mut().enumerate() {
-            let i = base + k;
-            let (r, nb) = (&rows[i], &nbr[i]);
+            let (r, nb) = (&rows[base + k], &cols[base + k]);
             let mut s = 0.0;
             for o in 0..27 {
-                let j = nb[o];
-                if (j as usize) < n_active {
-                    s += r[o] as f64 * x[j as usize];
-                }
+                s += r[o] as f64 * x[nb[o] as usize];
             }
             *yi = s;
         }
@@ -592,15 +714,21 @@ fn cg(
     if b_norm == 0.0 {
         return (x, 0, 0.0);
     }
+    let cols: Vec<[u32; 27]> = nbr[..n]
+        .par_iter()
+        .map(|nb| nb.map(|j| if (j as usize) < n { j } else { n as u32 }))
+        .collect();
     let mut z: Vec<f64> = r.par_iter().zip(&inv_diag).map(|(a, b)| a * b).collect();
+    // p has one more entry, always 0: the column of absent neighbours.
     let mut p = z.clone();
+    p.push(0.0);
     let mut rz = dot(&r, &z);
     let mut ap = vec![0.0; n];
     let mut it = 0;
     let mut rel = 1.0;
     while it < max_iter {
-        matvec(rows, nbr, n, &p, &mut ap);
-        let pap = dot(&p, &ap);
+        matvec(rows, &cols, &p, &mut ap);
+        let pap = dot(&p[..n], &ap);
         if pap <= 0.0 || !pap.is_finite() {
             break;
         }
@@ -622,7 +750,8 @@ fn cg(
         let rz_new = dot(&r, &z);
         let beta = rz_new / rz;
         rz = rz_new;
-        p.par_iter_mut()
+        p[..n]
+            .par_iter_mut()
             .zip(&z)
             .for_each(|(pi, zi)| *pi = zi + beta * *pi);
     }
@@ -673,6 +802,19 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
             w: w * inv * inv,
         })
         .collect();
+    // Samples in Morton order of their finest cell (stable: ties keep the
+    // input order), so that the samples of any cell at any level are
+    // contiguous in memory for the splats.
+    let mut samples = samples;
+    {
+        let res = 1u32 << opts.depth;
+        let mut keyed: Vec<(u64, Sample)> = samples
+            .into_par_iter()
+            .map(|s| (morton(cell_of(&s.p, res).0), s))
+            .collect();
+        keyed.par_sort_by_key(|k| k.0);
+        samples = keyed.into_iter().map(|k| k.1).collect();
+    }
 
     // Octree levels, fine to coarse.
     let t = Instant::now();
@@ -714,55 +856,51 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
     let nl = levels.len();
     let mut rows_by_level: Vec<Vec<[f32; 27]>> = Vec::with_capacity(nl);
     let mut bins_by_level: Vec<(Vec<u32>, Vec<u32>)> = Vec::with_capacity(nl);
+    // ob[a][b]: stencil entry of corner b seen from corner a of a cell.
+    let ob: [[usize; 8]; 8] = std::array::from_fn(|a| {
+        std::array::from_fn(|b| {
+            offset_index(
+                bit(b, 0) as i32 - bit(a, 0) as i32,
+                bit(b, 1) as i32 - bit(a, 1) as i32,
+                bit(b, 2) as i32 - bit(a, 2) as i32,
+            )
+        })
+    });
     for l in &levels {
-        let (start, order) = bin_samples(l, &samples);
+        let bins = bin_samples(l, &samples);
         let h = 1.0 / l.res as f64;
         let res = l.res as i64;
+        // Screening `α Σ a_s B_a(s) B_b(s)` once per cell holding samples
+        // (symmetric 8×8), then gathered by the 8 corners of each cell.
+        let (screen, screen_of) = if alpha > 0.0 {
+            screening_per_cell(l, &bins, &samples, alpha)
+        } else {
+            (Vec::new(), vec![NONE; l.coords.len()])
+        };
         let rows: Vec<[f32; 27]> = (0..l.n_active)
             .into_par_iter()
             .map(|i| {
                 let n = l.coords[i];
                 let mut row = [0.0f64; 27];
-                for e in 0..8 {
-                    let m = [
-                        n[0] as i64 - bit(e, 0) as i64,
-                        n[1] as i64 - bit(e, 1) as i64,
-                        n[2] as i64 - bit(e, 2) as i64,
-                    ];
-                    if m.iter().any(|&c| c < 0 || c >= res) {
+                for a in 0..8 {
+                    if cell_at_corner(n, a, res).is_none() {
                         continue;
                     }
-                    let a = e;
-                    let mut ob = [0usize; 8];
-                    for (b, o) in ob.iter_mut().enumerate() {
-                        *o = offset_index(
-                            bit(b, 0) as i32 - bit(a, 0) as i32,
-                            bit(b, 1) as i32 - bit(a, 1) as i32,
-                            bit(b, 2) as i32 - bit(a, 2) as i32,
-                        );
-                        row[*o] += h * kref[a][b];
+                    for b in 0..8 {
+                        row[ob[a][b]] += h * kref[a][b];
                     }
-                    if alpha > 0.0 {
-                        let cn = l.nbr[i][offset_index(
-                            -(bit(e, 0) as i32),
-                            -(bit(e, 1) as i32),
-                            -(bit(e, 2) as i32),
-                        )];
-                        if cn == NONE {
-                            continue;
-                        }
-                        let (s0, s1) =
-                            (start[cn as usize] as usize, start[cn as usize + 1] as usize);
-                        for &si in &order[s0..s1] {
-                            let s = &samples[si as usize];
-                            let t: [f64; 3] = std::array::from_fn(|k| {
-                                (s.p[k] * l.res as f64 - m[k] as f64).clamp(0.0, 1.0)
-                            });
-                            let w = trilinear(t);
-                            let wa = alpha * s.w * w[a];
-                            for b in 0..8 {
-                                row[ob[b]] += wa * w[b];
-                            }
+                }
+                for a in 0..8 {
+                    let cn = l.nbr[i][ob[a][0]];
+                    let k = if cn == NONE {
+                        NONE
+                    } else {
+                        screen_of[cn as usize]
+                    };
+                    if k != NONE {
+                        let m = &screen[k as usize];
+                        for b in 0..8 {
+                            row[ob[a][b]] += m[sym8(a, b)];
                         }
                     }
                 }
@@ -770,7 +908,7 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
             })
             .collect();
         rows_by_level.push(rows);
-        bins_by_level.push((start, order));
+        bins_by_level.push(bins);
     }
     // Normal field V splatted at the splat level (cells holding about
     // `samples_per_node` samples), ∫V·∇B_i computed exactly on that level
@@ -787,48 +925,22 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
     }
     let v_splat: Vec<[f64; 3]> = {
         let l = &levels[ls];
-        let (start, order) = &bins_by_level[ls];
+        let bins = &bins_by_level[ls];
         let h = 1.0 / l.res as f64;
-        let res = l.res as i64;
         let inv_h3 = 1.0 / (h * h * h);
-        let v: Vec<[f64; 3]> = (0..l.n_active)
+        (0..l.n_active)
             .into_par_iter()
             .map(|i| {
-                let n = l.coords[i];
                 let mut acc = [0.0; 3];
-                for e in 0..8 {
-                    let m = [
-                        n[0] as i64 - bit(e, 0) as i64,
-                        n[1] as i64 - bit(e, 1) as i64,
-                        n[2] as i64 - bit(e, 2) as i64,
-                    ];
-                    if m.iter().any(|&c| c < 0 || c >= res) {
-                        continue;
+                for_each_cell_sample(l, bins, &samples, i, |e, w, s| {
+                    let wa = w[e] * s.w * inv_h3;
+                    for k in 0..3 {
+                        acc[k] += wa * s.n[k];
                     }
-                    let cn = l.nbr[i][offset_index(
-                        -(bit(e, 0) as i32),
-                        -(bit(e, 1) as i32),
-                        -(bit(e, 2) as i32),
-                    )];
-                    if cn == NONE {
-                        continue;
-                    }
-                    for &si in &order[start[cn as usize] as usize..start[cn as usize + 1] as usize]
-                    {
-                        let s = &samples[si as usize];
-                        let t: [f64; 3] = std::array::from_fn(|k| {
-                            (s.p[k] * l.res as f64 - m[k] as f64).clamp(0.0, 1.0)
-                        });
-                        let wa = trilinear(t)[e] * s.w * inv_h3;
-                        for k in 0..3 {
-                            acc[k] += wa * s.n[k];
-                        }
-                    }
-                }
+                });
                 acc
             })
-            .collect();
-        v
+            .collect()
     };
     for li in ls..nl {
         let l = &levels[li];
@@ -876,23 +988,12 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
             .map(|i| {
                 let n = l.coords[i];
                 let mut acc = 0.0;
-                for e in 0..8 {
-                    let m = [
-                        n[0] as i64 - bit(e, 0) as i64,
-                        n[1] as i64 - bit(e, 1) as i64,
-                        n[2] as i64 - bit(e, 2) as i64,
-                    ];
-                    if m.iter().any(|&c| c < 0 || c >= res) {
+                for a in 0..8 {
+                    if cell_at_corner(n, a, res).is_none() {
                         continue;
                     }
-                    let a = e;
                     for b in 0..8 {
-                        let o = offset_index(
-                            bit(b, 0) as i32 - bit(a, 0) as i32,
-                            bit(b, 1) as i32 - bit(a, 1) as i32,
-                            bit(b, 2) as i32 - bit(a, 2) as i32,
-                        );
-                        let j = l.nbr[i][o];
+                        let j = l.nbr[i][ob[a][b]];
                         if j != NONE {
                             let vj = &v[j as usize];
                             let g = &gref[a][b];
@@ -1008,10 +1109,16 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
     // Iso-value.
     let t = Instant::now();
     let top = nl - 1;
-    let (sw, swv) = samples
-        .par_iter()
-        .map(|s| (s.w, s.w * point_value(&levels, top, &s.p)))
-        .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+    // Fixed chunks summed in order: the same bits for any thread count.
+    let parts: Vec<(f64, f64)> = samples
+        .par_chunks(CHUNK)
+        .map(|ch| {
+            ch.iter().fold((0.0, 0.0), |a, s| {
+                (a.0 + s.w, a.1 + s.w * point_value(&levels, top, &s.p))
+            })
+        })
+        .collect();
+    let (sw, swv) = parts.iter().fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
     let iso = if sw > 0.0 { swv / sw } else { 0.0 };
 
     // Density level: cells about twice the sample spacing.
@@ -1024,41 +1131,13 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
     }
     let dens_grid: Vec<f64> = {
         let l = &levels[dl];
-        let (start, order) = &bins_by_level[dl];
-        let res = l.res as i64;
+        let bins = &bins_by_level[dl];
         (0..l.coords.len())
             .into_par_iter()
             .map(|i| {
-                if i >= l.n_active {
-                    return 0.0;
-                }
-                let n = l.coords[i];
                 let mut acc = 0.0;
-                for e in 0..8 {
-                    let m = [
-                        n[0] as i64 - bit(e, 0) as i64,
-                        n[1] as i64 - bit(e, 1) as i64,
-                        n[2] as i64 - bit(e, 2) as i64,
-                    ];
-                    if m.iter().any(|&c| c < 0 || c >= res) {
-                        continue;
-                    }
-                    let cn = l.nbr[i][offset_index(
-                        -(bit(e, 0) as i32),
-                        -(bit(e, 1) as i32),
-                        -(bit(e, 2) as i32),
-                    )];
-                    if cn == NONE {
-                        continue;
-                    }
-                    for &si in &order[start[cn as usize] as usize..start[cn as usize + 1] as usize]
-                    {
-                        let s = &samples[si as usize];
-                        let t: [f64; 3] = std::array::from_fn(|k| {
-                            (s.p[k] * l.res as f64 - m[k] as f64).clamp(0.0, 1.0)
-                        });
-                        acc += trilinear(t)[e];
-                    }
+                if i < l.n_active {
+                    for_each_cell_sample(l, bins, &samples, i, |e, w, _| acc += w[e]);
                 }
                 acc
             })
@@ -1089,10 +1168,49 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
 
     // Extraction.
     let t = Instant::now();
-    let (verts, tris) = extract(&levels, (dfull.max(d0) - d0) as usize, iso);
+    // Blocks (cells of the first complete-to-sparse level) the density
+    // reaches: extracted at full resolution; the rest of the closure per
+    // block (see `extract`). Density is 0 outside, so trimming at any
+    // threshold > 0 keeps exactly the same surface.
+    let start_li = (dfull.max(d0) - d0) as usize;
+    let rb = levels[start_li].res;
+    let mut fine_blocks = Sparse::new(rb);
+    if opts.coarse_closure {
+        let l = &levels[dl];
+        for (i, n) in l.coords[..l.n_active].iter().enumerate() {
+            if dens_grid[i] <= 0.0 {
+                continue;
+            }
+            // Support of the node's hat: [n − 1, n + 1] cells of level dl.
+            let range = |k: usize| -> (u32, u32) {
+                let (a, b) = (n[k] as i64 - 1, n[k] as i64 + 1);
+                let (a, b) = if l.d >= levels[start_li].d {
+                    let sh = l.d - levels[start_li].d;
+                    (a.max(0) >> sh, b >> sh)
+                } else {
+                    let sh = levels[start_li].d - l.d;
+                    (a.max(0) << sh, b << sh)
+                };
+                (a as u32, (b as u32).min(rb - 1))
+            };
+            let (rx, ry, rz) = (range(0), range(1), range(2));
+            for z in rz.0..=rz.1 {
+                for y in ry.0..=ry.1 {
+                    for x in rx.0..=rx.1 {
+                        fine_blocks.set(x, y, z, 1);
+                    }
+                }
+            }
+        }
+    }
+    let fine = |b: [u32; 3]| -> bool {
+        !opts.coarse_closure || fine_blocks.get(b[0] as i64, b[1] as i64, b[2] as i64) != NONE
+    };
+    let (verts, tris) = extract(&levels, start_li, iso, &fine);
     let res = levels[top].res as f64;
     let mut verts = verts;
-    verts.par_sort_unstable_by_key(|v| v.0);
+    verts.par_sort_unstable_by(|a, b| a.0.cmp(&b.0));
+    verts.dedup_by_key(|v| v.0);
     let keys: Vec<u64> = verts.iter().map(|v| v.0).collect();
     let mapped: Vec<Option<[u32; 3]>> = tris
         .par_iter()
@@ -1149,122 +1267,63 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
 
 type Verts = Vec<(u64, [f64; 3])>;
 
-/// Marching tetrahedra over every finest-level cube where `χ` crosses
-/// `iso`; returns owned vertices `(edge key, lattice position)` and
-/// triangles as edge keys.
-fn extract(levels: &[Level], start_li: usize, iso: f64) -> (Verts, Vec<[u64; 3]>) {
+/// Keys of the fan centres of coarse blocks (above every edge key).
+const CENTRE_KEY: u64 = 1 << 63;
+
+/// Lattice id of a finest-level node.
+#[inline]
+fn node_id(n: [u64; 3], rn: u64) -> u64 {
+    n[0] + rn * (n[1] + rn * n[2])
+}
+
+/// Iso-crossing on the finest-lattice edge from node `a` along the corner
+/// offset `dir` (bits x, y, z; `a` is the edge's minimum end), with values
+/// `fa` at `a` and `fb` at the other end. The one definition of a vertex
+/// position, shared by every cube and block that uses the edge.
+#[inline]
+fn edge_point(a: [u64; 3], dir: usize, fa: f64, fb: f64, iso: f64) -> [f64; 3] {
+    let t = ((iso - fa) / (fb - fa)).clamp(0.0, 1.0);
+    std::array::from_fn(|k| a[k] as f64 + t * bit(dir, k) as f64)
+}
+
+/// Iso-surface extraction (see the module docs): the cells of level
+/// `start_li` are blocks; in each, the cubes where `χ` crosses `iso` are
+/// found top down. Blocks where `fine(block)` (the sampled surface) get
+/// marching tetrahedra on every crossing finest-level cube; the other
+/// blocks (the closure far from the samples) get their contour on the
+/// block's boundary — on the finest lattice, exactly the segments the
+/// neighbouring cubes make — closed by one fan per loop. Returns vertices
+/// `(key, lattice position)` (edge keys may repeat: same key, same bits)
+/// and triangles as keys.
+fn extract(
+    levels: &[Level],
+    start_li: usize,
+    iso: f64,
+    fine: &(dyn Fn([u32; 3]) -> bool + Sync),
+) -> (Verts, Vec<[u64; 3]>) {
     let top = levels.len() - 1;
     let dmax = levels[top].d;
-    // Leaf cells with a sign change, top-down.
-    let l0 = &levels[start_li];
-    let r0 = l0.res;
-    let tops: Vec<[u32; 3]> = (0..r0 * r0 * r0)
-        .map(|i| [i % r0, (i / r0) % r0, i / (r0 * r0)])
-        .collect();
-    let leaves: Vec<(usize, [u32; 3])> = tops
-        .par_iter()
-        .flat_map_iter(|c| {
-            let mut out = Vec::new();
-            let mut stack = vec![(start_li, *c)];
-            while let Some((li, c)) = stack.pop() {
-                let has_finer = li < top && {
-                    let f = &levels[li + 1];
-                    let mut any = false;
-                    'o: for dz in 0..3 {
-                        for dy in 0..3 {
-                            for dx in 0..3 {
-                                let j = f.get(
-                                    2 * c[0] as i64 + dx,
-                                    2 * c[1] as i64 + dy,
-                                    2 * c[2] as i64 + dz,
-                                );
-                                if (j as usize) < f.n_active {
-                                    any = true;
-                                    break 'o;
-                                }
-                            }
-                        }
-                    }
-                    any
-                };
-                if has_finer {
-                    for e in 0..8 {
-                        stack.push((
-                            li + 1,
-                            [
-                                2 * c[0] + bit(e, 0) as u32,
-                                2 * c[1] + bit(e, 1) as u32,
-                                2 * c[2] + bit(e, 2) as u32,
-                            ],
-                        ));
-                    }
-                } else {
-                    let mut lo = false;
-                    let mut hi = false;
-                    for e in 0..8 {
-                        let v = node_value(
-                            levels,
-                            li,
-                            [
-                                (c[0] as usize + bit(e, 0)) as i64,
-                                (c[1] as usize + bit(e, 1)) as i64,
-                                (c[2] as usize + bit(e, 2)) as i64,
-                            ],
-                        );
-                        if v < iso {
-                            lo = true;
-                        } else {
-                            hi = true;
-                        }
-                    }
-                    if lo && hi {
-                        out.push((li, c));
-                    }
-                }
-            }
-            out
-        })
-        .collect();
     let rn = (1u64 << dmax) + 1;
-    let parts: Vec<(Verts, Vec<[u64; 3]>)> = leaves
-        .par_iter()
-        .map(|&(li, c)| {
-            let s = 1usize << (dmax - levels[li].d);
-            let s1 = s + 1;
-            let base = [c[0] as usize * s, c[1] as usize * s, c[2] as usize * s];
-            let mut vals = vec![0.0; s1 * s1 * s1];
-            for z in 0..s1 {
-                for y in 0..s1 {
-                    for x in 0..s1 {
-                        vals[(z * s1 + y) * s1 + x] = node_value(
-                            levels,
-                            top,
-                            [
-                                (base[0] + x) as i64,
-                                (base[1] + y) as i64,
-                                (base[2] + z) as i64,
-                            ],
-                        );
-                    }
-                }
-            }
+    let r0 = levels[start_li].res;
+    let parts: Vec<(Verts, Vec<[u64; 3]>)> = (0..r0 * r0 * r0)
+        .into_par_iter()
+        .map(|bi| {
+            let c = [bi % r0, (bi / r0) % r0, bi / (r0 * r0)];
+            let leaves = crossing_leaves(levels, start_li, c, iso);
             let mut verts = Vec::new();
             let mut tris = Vec::new();
-            for z in 0..s {
-                for y in 0..s {
-                    for x in 0..s {
-                        let mut f = [0.0; 8];
-                        for (e, fe) in f.iter_mut().enumerate() {
-                            *fe = vals[((z + bit(e, 2)) * s1 + y + bit(e, 1)) * s1 + x + bit(e, 0)];
-                        }
-                        let cell = [
-                            (base[0] + x) as u64,
-                            (base[1] + y) as u64,
-                            (base[2] + z) as u64,
-                        ];
-                        mt_cell(&f, cell, rn, iso, &mut verts, &mut tris);
-                    }
+            if leaves.is_empty() {
+                return (verts, tris);
+            }
+            if start_li == top || fine(c) {
+                for (li, lc) in leaves {
+                    mt_leaf(levels, li, lc, rn, iso, &mut verts, &mut tris);
                 }
+            } else {
+                let key = CENTRE_KEY | ((bi as u64) << 20);
+                contour_block(
+                    levels, start_li, c, &leaves, rn, iso, key, &mut verts, &mut tris,
+                );
             }
             (verts, tris)
         })
@@ -1278,6 +1337,298 @@ fn extract(levels: &[Level], start_li: usize, iso: f64) -> (Verts, Vec<[u64; 3]>
         tris.extend(t);
     }
     (verts, tris)
+}
+
+/// The cells inside block `c` of level `start_li` that are leaves (no finer
+/// corrections) and whose corner values straddle `iso`, found top down.
+fn crossing_leaves(
+    levels: &[Level],
+    start_li: usize,
+    c: [u32; 3],
+    iso: f64,
+) -> Vec<(usize, [u32; 3])> {
+    let top = levels.len() - 1;
+    let mut out = Vec::new();
+    let mut stack = vec![(start_li, c)];
+    while let Some((li, c)) = stack.pop() {
+        let has_finer = li < top && {
+            let f = &levels[li + 1];
+            let mut any = false;
+            'o: for dz in 0..3 {
+                for dy in 0..3 {
+                    for dx in 0..3 {
+                        let j = f.get(
+                            2 * c[0] as i64 + dx,
+                            2 * c[1] as i64 + dy,
+                            2 * c[2] as i64 + dz,
+                        );
+                        if (j as usize) < f.n_active {
+                            any = true;
+                            break 'o;
+                        }
+                    }
+                }
+            }
+            any
+        };
+        if has_finer {
+            for e in 0..8 {
+                stack.push((
+                    li + 1,
+                    [
+                        2 * c[0] + bit(e, 0) as u32,
+                        2 * c[1] + bit(e, 1) as u32,
+                        2 * c[2] + bit(e, 2) as u32,
+                    ],
+                ));
+            }
+        } else {
+            let mut lo = false;
+            let mut hi = false;
+            for e in 0..8 {
+                let v = node_value(
+                    levels,
+                    li,
+                    [
+                        (c[0] as usize + bit(e, 0)) as i64,
+                        (c[1] as usize + bit(e, 1)) as i64,
+                        (c[2] as usize + bit(e, 2)) as i64,
+                    ],
+                );
+                if v < iso {
+                    lo = true;
+                } else {
+                    hi = true;
+                }
+            }
+            if lo && hi {
+                out.push((li, c));
+            }
+        }
+    }
+    out
+}
+
+/// Canonical node values of the finest lattice inside one block or leaf,
+/// computed on first use.
+struct LazyNodes<'a> {
+    levels: &'a [Level],
+    base: [u64; 3],
+    s1: usize,
+    vals: Vec<f64>,
+}
+
+impl<'a> LazyNodes<'a> {
+    fn new(levels: &'a [Level], base: [u64; 3], s: usize) -> Self {
+        LazyNodes {
+            levels,
+            base,
+            s1: s + 1,
+            vals: vec![f64::NAN; (s + 1).pow(3)],
+        }
+    }
+
+    /// Value at local node `p` (`0..=s` per axis).
+    #[inline]
+    fn get(&mut self, p: [usize; 3]) -> f64 {
+        let i = (p[2] * self.s1 + p[1]) * self.s1 + p[0];
+        if self.vals[i].is_nan() {
+            self.vals[i] = node_value(
+                self.levels,
+                self.levels.len() - 1,
+                std::array::from_fn(|k| (self.base[k] + p[k] as u64) as i64),
+            );
+        }
+        self.vals[i]
+    }
+}
+
+/// Marching tetrahedra on every crossing finest-level cube of leaf cell `c`
+/// of level `li` (owned vertices only: the edges from each cube's corner
+/// 0). A leaf is trilinear in its corners, so is every sub-box, and a
+/// trilinear function takes its extremes at the corners: sub-boxes whose
+/// corners do not straddle `iso` are skipped without evaluating inside.
+fn mt_leaf(
+    levels: &[Level],
+    li: usize,
+    c: [u32; 3],
+    rn: u64,
+    iso: f64,
+    verts: &mut Verts,
+    tris: &mut Vec<[u64; 3]>,
+) {
+    let top = levels.len() - 1;
+    let s = 1usize << (levels[top].d - levels[li].d);
+    let base: [u64; 3] = std::array::from_fn(|k| c[k] as u64 * s as u64);
+    let mut nodes = LazyNodes::new(levels, base, s);
+    let mut stack = vec![([0usize; 3], s)];
+    while let Some((o, sz)) = stack.pop() {
+        let f: [f64; 8] =
+            std::array::from_fn(|e| nodes.get(std::array::from_fn(|k| o[k] + sz * bit(e, k))));
+        let lo = f.iter().filter(|&&v| v < iso).count();
+        if lo == 0 || lo == 8 {
+            continue;
+        }
+        if sz == 1 {
+            let cell = std::array::from_fn(|k| base[k] + o[k] as u64);
+            mt_cell(&f, cell, rn, iso, verts, tris);
+        } else {
+            let h = sz / 2;
+            for e in 0..8 {
+                stack.push((std::array::from_fn(|k| o[k] + h * bit(e, k)), h));
+            }
+        }
+    }
+}
+
+/// Contour of `χ = iso` on the boundary of block `c` (level `li`) on the
+/// finest lattice — each boundary square split along its minimum-to-maximum
+/// diagonal, as the Freudenthal split of the cubes on either side does, so
+/// the segments are exactly those of the neighbouring cubes' tetrahedra —
+/// chained into loops, each closed by a fan around its vertex centroid
+/// (keys `key_base + loop`). Faces are oriented with `χ` increasing
+/// outward, as [`mt_cell`]'s. Only the faces of the crossing `leaves` are
+/// visited, subdivided where their (bilinear) corners straddle `iso`.
+#[allow(clippy::too_many_arguments)]
+fn contour_block(
+    levels: &[Level],
+    li: usize,
+    c: [u32; 3],
+    leaves: &[(usize, [u32; 3])],
+    rn: u64,
+    iso: f64,
+    key_base: u64,
+    verts: &mut Verts,
+    tris: &mut Vec<[u64; 3]>,
+) {
+    let top = levels.len() - 1;
+    let dmax = levels[top].d;
+    let s = 1usize << (dmax - levels[li].d);
+    let base: [u64; 3] = std::array::from_fn(|k| c[k] as u64 * s as u64);
+    let mut nodes = LazyNodes::new(levels, base, s);
+    // Vertex on the edge between local nodes p and q (componentwise
+    // ordered: an axis edge or a face diagonal).
+    let vertex = |nodes: &mut LazyNodes, p: [usize; 3], q: [usize; 3]| -> (u64, [f64; 3]) {
+        let (a, b) = if (0..3).all(|k| p[k] <= q[k]) {
+            (p, q)
+        } else {
+            (q, p)
+        };
+        let dir = (0..3).map(|k| (b[k] - a[k]) << k).sum::<usize>();
+        let ga: [u64; 3] = std::array::from_fn(|k| base[k] + a[k] as u64);
+        let key = node_id(ga, rn) * 8 + dir as u64;
+        let (fa, fb) = (nodes.get(a), nodes.get(b));
+        (key, edge_point(ga, dir, fa, fb, iso))
+    };
+    // Oriented segments (from, to): seen from outside the block, with the
+    // triangle counter-clockwise, a lone low corner A gives the segment
+    // from edge (A, prev) to edge (A, next); a lone high corner the reverse.
+    type End = (u64, [f64; 3]);
+    let mut segs: Vec<(End, End)> = Vec::new();
+    for &(lli, lc) in leaves {
+        let ls = 1usize << (dmax - levels[lli].d);
+        let lo: [usize; 3] = std::array::from_fn(|k| lc[k] as usize * ls - base[k] as usize);
+        for k in 0..3 {
+            let (u, w) = match k {
+                0 => (1, 2),
+                1 => (0, 2),
+                _ => (0, 1),
+            };
+            // e_u × e_w = +e_k except for k = 1.
+            let sigma = if k == 1 { -1 } else { 1 };
+            for side in [0, s] {
+                let face = if side == 0 { lo[k] } else { lo[k] + ls };
+                if face != side {
+                    continue;
+                }
+                let ccw = sigma * if side == 0 { -1 } else { 1 } > 0;
+                let node = |i: usize, j: usize| -> [usize; 3] {
+                    let mut p = [0; 3];
+                    p[k] = side;
+                    p[u] = i;
+                    p[w] = j;
+                    p
+                };
+                let mut stack = vec![(lo[u], lo[w], ls)];
+                while let Some((i, j, sz)) = stack.pop() {
+                    let q = [
+                        node(i, j),
+                        node(i + sz, j),
+                        node(i + sz, j + sz),
+                        node(i, j + sz),
+                    ];
+                    let nl = q.iter().filter(|&&p| nodes.get(p) < iso).count();
+                    if nl == 0 || nl == 4 {
+                        continue;
+                    }
+                    if sz > 1 {
+                        let h = sz / 2;
+                        for (di, dj) in [(0, 0), (h, 0), (0, h), (h, h)] {
+                            stack.push((i + di, j + dj, h));
+                        }
+                        continue;
+                    }
+                    for t in [[q[0], q[1], q[2]], [q[0], q[2], q[3]]] {
+                        let t = if ccw { t } else { [t[2], t[1], t[0]] };
+                        let low: [bool; 3] = std::array::from_fn(|m| nodes.get(t[m]) < iso);
+                        let nl = low.iter().filter(|&&x| x).count();
+                        if nl == 0 || nl == 3 {
+                            continue;
+                        }
+                        let lone = (0..3).find(|&m| low[m] == (nl == 1)).unwrap_or(0);
+                        let (next, prev) = (t[(lone + 1) % 3], t[(lone + 2) % 3]);
+                        let ep = vertex(&mut nodes, t[lone], prev);
+                        let en = vertex(&mut nodes, t[lone], next);
+                        segs.push(if nl == 1 { (ep, en) } else { (en, ep) });
+                    }
+                }
+            }
+        }
+    }
+    if segs.is_empty() {
+        return;
+    }
+    // Chain into loops (every vertex starts one segment and ends one).
+    let mut order: Vec<usize> = (0..segs.len()).collect();
+    order.sort_unstable_by_key(|&i| segs[i].0 .0);
+    let find = |key: u64| -> Option<usize> {
+        order
+            .binary_search_by_key(&key, |&i| segs[i].0 .0)
+            .ok()
+            .map(|p| order[p])
+    };
+    let mut used = vec![false; segs.len()];
+    let mut n_loops = 0u64;
+    for start in 0..segs.len() {
+        if used[start] {
+            continue;
+        }
+        let mut lp = Vec::new();
+        let mut cur = start;
+        while !used[cur] {
+            used[cur] = true;
+            lp.push(cur);
+            match find(segs[cur].1 .0) {
+                Some(nx) => cur = nx,
+                None => break,
+            }
+        }
+        let mut ctr = [0.0; 3];
+        for &i in &lp {
+            for k in 0..3 {
+                ctr[k] += segs[i].0 .1[k];
+            }
+        }
+        let ck = key_base + n_loops;
+        n_loops += 1;
+        verts.push((ck, ctr.map(|v| v / lp.len() as f64)));
+        for &i in &lp {
+            let (p, q) = (segs[i].0, segs[i].1);
+            verts.push(p);
+            verts.push(q);
+            tris.push([ck, p.0, q.0]);
+        }
+    }
 }
 
 const PERMS: [[usize; 3]; 6] = [
@@ -1309,22 +1660,22 @@ fn mt_cell(
         return;
     }
     let node_id = |c: usize| -> u64 {
-        let x = cell[0] + bit(c, 0) as u64;
-        let y = cell[1] + bit(c, 1) as u64;
-        let z = cell[2] + bit(c, 2) as u64;
-        x + rn * (y + rn * z)
-    };
-    let cross = |a: usize, b: usize| -> [f64; 3] {
-        // a ⊂ b in bits
-        let t = ((iso - f[a]) / (f[b] - f[a])).clamp(0.0, 1.0);
-        let pa = corner_vec(a);
-        let pb = corner_vec(b);
-        std::array::from_fn(|k| cell[k] as f64 + pa[k] + t * (pb[k] - pa[k]))
+        node_id(
+            [
+                cell[0] + bit(c, 0) as u64,
+                cell[1] + bit(c, 1) as u64,
+                cell[2] + bit(c, 2) as u64,
+            ],
+            rn,
+        )
     };
     // Owned vertices: edges from corner 0.
     for dir in 1..8usize {
         if inside[0] != inside[dir] {
-            verts.push((node_id(0) * 8 + dir as u64, cross(0, dir)));
+            verts.push((
+                node_id(0) * 8 + dir as u64,
+                edge_point(cell, dir, f[0], f[dir], iso),
+            ));
         }
     }
     for p in &PERMS {
@@ -1466,6 +1817,90 @@ mod tests {
         d.sort_unstable_by(f64::total_cmp);
         let med = d[d.len() / 2];
         assert!(med > 0.7 && med < 1.3, "median density {med}");
+    }
+
+    /// Points on a spherical cap (an open, curved sheet), deterministic.
+    fn cap(n: usize, r: f64) -> Vec<Point3<f64>> {
+        fib_sphere(n, r)
+            .into_iter()
+            .filter(|p| p.z - 0.5 > 0.3 * r)
+            .collect()
+    }
+
+    #[test]
+    fn coarse_closure_is_watertight_and_trims_to_the_same_surface() {
+        // A bowl (sphere without its top): the closure spans the wide
+        // opening far from the samples; a wide box keeps it inside.
+        let pts: Vec<Point3<f64>> = fib_sphere(20_000, 2.0)
+            .into_iter()
+            .filter(|p| p.z - 0.5 < 0.3 * 2.0)
+            .collect();
+        let oc = estimate_normals(&pts, &NormalOptions::default()).unwrap();
+        let run = |coarse: bool| {
+            reconstruct(
+                &oc,
+                &PoissonOptions {
+                    depth: 8,
+                    scale: 2.0,
+                    coarse_closure: coarse,
+                    ..Default::default()
+                },
+            )
+            .unwrap()
+        };
+        let (c, f) = (run(true), run(false));
+        let (tc, tf) = (topology(&c.mesh.faces), topology(&f.mesh.faces));
+        assert!(tf.is_watertight(), "{tf:?}");
+        assert!(tc.is_watertight(), "{tc:?}");
+        assert_eq!(tc.euler, tf.euler, "{tc:?} vs {tf:?}");
+        assert!(
+            c.mesh.faces.len() < f.mesh.faces.len(),
+            "coarse closure: {} faces vs {}",
+            c.mesh.faces.len(),
+            f.mesh.faces.len()
+        );
+        eprintln!(
+            "faces coarse {} full {}",
+            c.mesh.faces.len(),
+            f.mesh.faces.len()
+        );
+        // Where the closure leaves the box: still manifold and oriented.
+        let pm = reconstruct(&oc, &PoissonOptions::default()).unwrap();
+        let t = topology(&pm.mesh.faces);
+        assert_eq!(t.nonmanifold_edges + t.misoriented_edges, 0, "{t:?}");
+        assert_eq!(c.density.len(), c.mesh.vertices.len());
+        for t in [0.1, 0.5, 0.9] {
+            let o = crate::mesh::trim::TrimOptions {
+                threshold: t,
+                ..Default::default()
+            };
+            let (_, rc) = crate::mesh::trim::trim(&c.mesh, &c.density, &o).unwrap();
+            let (_, rf) = crate::mesh::trim::trim(&f.mesh, &f.density, &o).unwrap();
+            assert!(
+                (rc.area / rf.area - 1.0).abs() < 1e-9,
+                "trim {t}: {} vs {}",
+                rc.area,
+                rf.area
+            );
+        }
+    }
+
+    #[test]
+    fn bit_identical_with_one_and_two_threads() {
+        let pts = cap(12_000, 2.0);
+        let oc = estimate_normals(&pts, &NormalOptions::default()).unwrap();
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| reconstruct(&oc, &PoissonOptions::default()).unwrap())
+        };
+        let (a, b) = (run(1), run(2));
+        assert_eq!(a.report.iso_value.to_bits(), b.report.iso_value.to_bits());
+        assert_eq!(a.mesh.faces, b.mesh.faces);
+        assert_eq!(a.mesh.vertices.positions, b.mesh.vertices.positions);
+        assert_eq!(a.mesh.area().to_bits(), b.mesh.area().to_bits());
     }
 
     #[test]
