@@ -178,21 +178,25 @@ pub fn fill_leaf_areas(
     r: &PipelineResult,
     keep_meshes: bool,
 ) -> Result<Mesh> {
-    use crate::mesh::{combine_leaf_meshes, leaf_areas, plant_leaf_area, AreaOptions};
-    let seg = &r.segmentation;
-    let (mut pos, mut leaf) = (Vec::new(), Vec::new());
-    for (i, p) in cloud.positions.iter().enumerate() {
-        if seg.organ[i] == ORGAN_LEAF && seg.leaf[i] >= 1 && p.iter().all(|c| c.is_finite()) {
-            pos.push(*p);
-            leaf.push(seg.leaf[i]);
-        }
-    }
-    let opts = AreaOptions {
+    let opts = crate::mesh::AreaOptions {
         keep_meshes,
         ..Default::default()
     };
+    fill_leaf_areas_with(t, cloud, r, &opts)
+}
+
+/// [`fill_leaf_areas`] with explicit area options (octree depth, trimming;
+/// meshes kept when `opts.keep_meshes`), as the MeshLab leaf-meshes filter
+/// sets them.
+pub fn fill_leaf_areas_with(
+    t: &mut PlantTraits,
+    cloud: &PointCloud,
+    r: &PipelineResult,
+    opts: &crate::mesh::AreaOptions,
+) -> Result<Mesh> {
+    let seg = &r.segmentation;
     let up = Vector3::from(t.up);
-    let areas = leaf_areas(&pos, &leaf, up, &opts)?;
+    let (areas, mesh) = leaf_meshes(cloud, Some(&seg.organ), &seg.leaf, up, opts)?;
     let s2 = t.scale_cm_per_unit.map_or(1.0, |s| s * s);
     for la in &areas {
         if let Some(l) = t.leaves.iter_mut().find(|l| l.id == la.id) {
@@ -202,12 +206,48 @@ pub fn fill_leaf_areas(
             }
         }
     }
-    t.plant.leaf_area = plant_leaf_area(&areas).map(|a| a * s2);
+    t.plant.leaf_area = crate::mesh::plant_leaf_area(&areas).map(|a| a * s2);
+    Ok(mesh)
+}
+
+/// Per-leaf areas (model units², increasing leaf id) and trimmed screened
+/// Poisson meshes of labelled points: the finite points with `leaf >= 1`
+/// (and, when `organ` is given, organ leaf), normals facing away from the
+/// plant axis along `up`. The meshes (kept only with `opts.keep_meshes`)
+/// come back as one mesh with a per-face int `leaf`. What
+/// [`fill_leaf_areas`] measures, also for clouds labelled elsewhere (the
+/// MeshLab leaf-meshes filter on a layer that has a `leaf` attribute).
+pub fn leaf_meshes(
+    cloud: &PointCloud,
+    organ: Option<&[u8]>,
+    leaf: &[u32],
+    up: Vector3<f64>,
+    opts: &crate::mesh::AreaOptions,
+) -> Result<(Vec<crate::mesh::LeafArea>, Mesh)> {
+    use crate::mesh::{combine_leaf_meshes, leaf_areas};
+    let n = cloud.positions.len();
+    if leaf.len() != n || organ.is_some_and(|o| o.len() != n) {
+        return Err(Error::InvalidInput(format!(
+            "leaf meshes: {n} points but {} leaf / {} organ labels",
+            leaf.len(),
+            organ.map_or(n, <[u8]>::len)
+        )));
+    }
+    let (mut pos, mut ids) = (Vec::new(), Vec::new());
+    for (i, p) in cloud.positions.iter().enumerate() {
+        let is_leaf = organ.is_none_or(|o| o[i] == ORGAN_LEAF);
+        if is_leaf && leaf[i] >= 1 && p.iter().all(|c| c.is_finite()) {
+            pos.push(*p);
+            ids.push(leaf[i]);
+        }
+    }
+    let areas = leaf_areas(&pos, &ids, up, opts)?;
     let parts: Vec<(u32, &Mesh)> = areas
         .iter()
         .filter_map(|la| la.mesh.as_ref().map(|m| (la.id, m)))
         .collect();
-    Ok(combine_leaf_meshes(&parts))
+    let mesh = combine_leaf_meshes(&parts);
+    Ok((areas, mesh))
 }
 
 fn cell(v: Option<f64>) -> String {

@@ -77,6 +77,16 @@ rust::Slice<const T> slice(const std::vector<T>& v)
 	return rust::Slice<const T>(v.data(), v.size());
 }
 
+// Index of a vertex in its container. Attribute values are always accessed
+// by index: a handle's pointer access (h[v]) subtracts the address of the
+// container the attribute was created for, which is stale for attributes
+// pymeshlab created on a Mesh before copying it into the MeshSet
+// (ms.add_mesh), and reading through it crashes the host.
+size_t vertexIndex(const CMeshO& cm, const CMeshO::VertexType* v)
+{
+	return size_t(v - &cm.vert[0]);
+}
+
 // A per-vertex Scalarm attribute called `name`, replacing one of another type.
 CMeshO::PerVertexAttributeHandle<Scalarm> scalarAttribute(CMeshO& cm, const char* name)
 {
@@ -177,6 +187,98 @@ MeshModel* addCleanedLayer(
 	return nm;
 }
 
+// The up axis a segmentation used, kept with the layer's labels (a
+// per-mesh attribute) so the leaf-mesh filter orients normals as
+// `plantscan measure` does; removed when there was none.
+const char* UP_ATTRIBUTE = "plantscan_up";
+
+void storeUp(CMeshO& cm, double x, double y, double z)
+{
+	using A = vcg::tri::Allocator<CMeshO>;
+	auto h = A::FindPerMeshAttribute<vcg::Point3d>(cm, UP_ATTRIBUTE);
+	if (!A::IsValidHandle(cm, h)) {
+		A::DeletePerMeshAttribute(cm, UP_ATTRIBUTE);
+		if (!(std::isfinite(x) && std::isfinite(y) && std::isfinite(z)))
+			return;
+		h = A::AddPerMeshAttribute<vcg::Point3d>(cm, UP_ATTRIBUTE);
+	}
+	if (std::isfinite(x) && std::isfinite(y) && std::isfinite(z))
+		h() = vcg::Point3d(x, y, z);
+	else
+		A::DeletePerMeshAttribute(cm, UP_ATTRIBUTE);
+}
+
+// The stored up axis, (0, 0, 0) when there is none.
+vcg::Point3d storedUp(CMeshO& cm)
+{
+	using A = vcg::tri::Allocator<CMeshO>;
+	auto h = A::FindPerMeshAttribute<vcg::Point3d>(cm, UP_ATTRIBUTE);
+	return A::IsValidHandle(cm, h) ? vcg::Point3d(h()) : vcg::Point3d(0, 0, 0);
+}
+
+// Per-vertex Scalarm attribute `name` of the live vertices as ints (empty
+// when the layer has none).
+std::vector<int32_t> intAttribute(CMeshO& cm, const FlatLayer& f, const char* name)
+{
+	auto h = vcg::tri::Allocator<CMeshO>::FindPerVertexAttribute<Scalarm>(cm, name);
+	std::vector<int32_t> out;
+	if (!vcg::tri::Allocator<CMeshO>::IsValidHandle(cm, h))
+		return out;
+	out.reserve(f.verts.size());
+	for (auto v : f.verts) {
+		const Scalarm x = h[vertexIndex(cm, v)];
+		if (!std::isfinite(double(x)) || std::fabs(double(x)) > 2e9)
+			throw MLException(
+				QString("plantscan: the per-vertex attribute \"") + name +
+				"\" holds a value that is not a label (" + QString::number(double(x)) + ")");
+		out.push_back(int32_t(std::lround(double(x))));
+	}
+	return out;
+}
+
+// A new layer holding a triangle mesh (positions 3 per vertex, faces 3
+// indices each). 2025 API: built as a mesh of the plugin's own and copied
+// into the document by the host's code (see addCleanedLayer); 2020 API:
+// filled in place.
+MeshModel* addMeshLayer(
+	MeshDocument& md,
+	const QString& label,
+	const rust::Vec<double>& pos,
+	const rust::Vec<uint32_t>& faces)
+{
+	const size_t nv = pos.size() / 3, nf = faces.size() / 3;
+#if PLANTSCAN_ML_API >= 2022
+	CMeshO lm;
+	CMeshO& cm = lm;
+#else
+	MeshModel* nm = md.addNewMesh("", label, true);
+	CMeshO& cm = nm->cm;
+#endif
+	if (nv > 0) {
+		vcg::tri::Allocator<CMeshO>::AddVertices(cm, nv);
+		for (size_t i = 0; i < nv; ++i)
+			cm.vert[i].P() =
+				Point3m(Scalarm(pos[3 * i]), Scalarm(pos[3 * i + 1]), Scalarm(pos[3 * i + 2]));
+	}
+	if (nf > 0) {
+		vcg::tri::Allocator<CMeshO>::AddFaces(cm, nf);
+		for (size_t k = 0; k < nf; ++k)
+			for (int j = 0; j < 3; ++j) {
+				const uint32_t vi = faces[3 * k + size_t(j)];
+				if (size_t(vi) >= nv)
+					throw MLException("plantscan: a leaf mesh face refers to a missing vertex");
+				cm.face[k].V(j) = &cm.vert[vi];
+			}
+	}
+#if PLANTSCAN_ML_API >= 2022
+	MeshModel* nm = md.addNewMesh(lm, label, true);
+#endif
+	psml::updateBoxAndNormals(*nm);
+	if (size_t(nm->cm.vn) != nv || size_t(nm->cm.fn) != nf)
+		throw MLException("plantscan: the leaf mesh layer has an unexpected size");
+	return nm;
+}
+
 const QStringList METHODS = {"auto", "euclidean", "dbscan", "kmeans"};
 
 void addUp(RichParameterList& par)
@@ -255,7 +357,7 @@ QVariant vector(const V& v)
 
 FilterPlantscanPlugin::FilterPlantscanPlugin()
 {
-	typeList = {FP_PLANT_CLEAN, FP_PLANT_SEGMENT, FP_PLANT_TRAITS};
+	typeList = {FP_PLANT_CLEAN, FP_PLANT_SEGMENT, FP_PLANT_TRAITS, FP_PLANT_LEAF_MESHES};
 	for (psml::Id t : types())
 		actionList.push_back(new QAction(filterName(t), this));
 }
@@ -271,6 +373,7 @@ QString FilterPlantscanPlugin::filterName(psml::Id f) const
 	case FP_PLANT_CLEAN: return "Plant: clean point cloud";
 	case FP_PLANT_SEGMENT: return "Plant: segment stem and leaves";
 	case FP_PLANT_TRAITS: return "Plant: measure traits";
+	case FP_PLANT_LEAF_MESHES: return "Plant: leaf meshes (screened Poisson)";
 	default: return QString();
 	}
 }
@@ -281,6 +384,7 @@ QString FilterPlantscanPlugin::pythonFilterName(psml::Id f) const
 	case FP_PLANT_CLEAN: return "compute_plant_cleaning";
 	case FP_PLANT_SEGMENT: return "compute_plant_segmentation";
 	case FP_PLANT_TRAITS: return "compute_plant_traits";
+	case FP_PLANT_LEAF_MESHES: return "generate_plant_leaf_meshes";
 	default: return QString();
 	}
 }
@@ -303,11 +407,22 @@ QString FilterPlantscanPlugin::filterInfo(psml::Id f) const
 	case FP_PLANT_TRAITS:
 		return "plantscan: segments the plant (same parameters as <i>Plant: segment stem and "
 			   "leaves</i>) and measures it as <tt>plantscan measure</tt> does: stem height, "
-			   "plant height, leaf count and per-leaf length, width and area. Logs the trait "
-			   "table; returns leaf_count, stem_height, plant_height (NaN = not measured) and "
-			   "the vectors leaf_ids, leaf_length, leaf_width, leaf_area. Lengths in cm when "
-			   "scale (cm per model unit) is given, else in model units. The layer is not "
-			   "changed.";
+			   "plant height, leaf count and per-leaf length, width and area (trimmed screened "
+			   "Poisson meshes, unless <i>area</i> is off). Logs the trait table and the areas; "
+			   "returns leaf_count, stem_height, plant_height, plant_leaf_area (NaN = not "
+			   "measured) and the vectors leaf_ids, leaf_length, leaf_width, leaf_area. Lengths "
+			   "in cm (areas in cm²) when scale (cm per model unit) is given, else in model "
+			   "units. The layer is not changed.";
+	case FP_PLANT_LEAF_MESHES:
+		return "plantscan: a trimmed screened Poisson surface for every leaf, as <tt>plantscan "
+			   "measure --meshes</tt> writes them to leaves.ply. Uses the layer's per-vertex "
+			   "<i>leaf</i> (and <i>organ</i>) attributes, e.g. from <i>Plant: segment stem and "
+			   "leaves</i>; a layer without them is segmented first (same parameters). Adds one "
+			   "layer per leaf (\"leaf N\", coloured like the leaf) or one layer \"leaves\" with "
+			   "per-face attribute <i>leaf</i>, face quality = leaf id and faces coloured by "
+			   "leaf. Logs each leaf's area; returns leaf_ids, leaf_area (vectors, NaN = no "
+			   "area), total_leaf_area, layers, faces. Areas in cm² when scale is given, else "
+			   "in model units². The input layer is not changed.";
 	default: return QString();
 	}
 }
@@ -396,6 +511,53 @@ void FilterPlantscanPlugin::addParameters(psml::Id id, const MeshModel&, RichPar
 			"Scale (cm per unit)",
 			"Centimetres per model unit (e.g. 0.1 for a cloud in mm, 100 for metres); lengths "
 			"and areas are then in cm / cm². 0 = report in model units."));
+		par.addParam(RichBool(
+			"area",
+			true,
+			"Leaf area",
+			"Measure each leaf's area from its trimmed screened Poisson mesh (as plantscan "
+			"measure; the slowest step). Off: areas are NaN (plantscan measure --no-area)."));
+		break;
+	case FP_PLANT_LEAF_MESHES:
+		par.addParam(RichBool(
+			"use_labels",
+			true,
+			"Use the layer's labels",
+			"Mesh the leaves given by the layer's per-vertex leaf (and organ) attributes when it "
+			"has them. Off, or when it has none: segment the layer first with the parameters "
+			"below."));
+		addSegmentParams(par);
+		par.addParam(RichInt(
+			"depth",
+			0,
+			"Octree depth",
+			"Screened Poisson octree depth (2..10): finer surfaces with more faces at higher "
+			"depths. 0 = chosen per leaf from its extent and point spacing (finest cell about "
+			"one spacing, depth 4..8)."));
+		par.addParam(RichFloat(
+			"trim",
+			0.5,
+			"Trim density",
+			"Cut the closed Poisson surface away where the sampling density is below this "
+			"fraction of the median density at the points (0 < t < 10). Higher trims more; 0.5 "
+			"ends the surface where the points end."));
+		par.addParam(RichBool(
+			"fill_holes",
+			true,
+			"Fill holes",
+			"After trimming, close interior holes smaller than half of a piece's outline."));
+		par.addParam(RichBool(
+			"separate_layers",
+			true,
+			"One layer per leaf",
+			"On: a new layer \"leaf N\" per leaf. Off: one layer \"leaves\" with the per-face "
+			"attribute leaf (and face quality) holding the leaf id."));
+		par.addParam(RichFloat(
+			"scale",
+			0,
+			"Scale (cm per unit)",
+			"Centimetres per model unit for the reported areas (cm²). 0 = model units². The "
+			"meshes stay in model units."));
 		break;
 	default: break;
 	}
@@ -462,11 +624,13 @@ psml::Outputs FilterPlantscanPlugin::run(
 			auto leaf = scalarAttribute(m.cm, "leaf");
 			for (size_t i = 0; i < f.verts.size(); ++i) {
 				CMeshO::VertexPointer v = f.verts[i];
-				organ[v] = Scalarm(r.organ[i]);
-				leaf[v] = Scalarm(r.leaf[i]);
+				const size_t vi = vertexIndex(m.cm, v);
+				organ[vi] = Scalarm(r.organ[i]);
+				leaf[vi] = Scalarm(r.leaf[i]);
 				v->Q() = Scalarm(r.leaf[i]);
 				v->C() = vcg::Color4b(r.colors[3 * i], r.colors[3 * i + 1], r.colors[3 * i + 2], 255);
 			}
+			storeUp(m.cm, r.up_x, r.up_y, r.up_z);
 			say(std::string(r.log));
 			say("plantscan segmentation (" + std::string(r.method) + "): " +
 				std::to_string(r.leaf_count) + " leaves, " + std::to_string(r.stem_points) +
@@ -482,18 +646,95 @@ psml::Outputs FilterPlantscanPlugin::run(
 		}
 		case FP_PLANT_TRAITS: {
 			const double scale = double(par.getFloat("scale"));
-			progress(cb, 10, "plantscan: segmenting and measuring");
+			const bool area = par.getBool("area");
+			progress(
+				cb, 10,
+				area ? "plantscan: segmenting, measuring, meshing leaves"
+					 : "plantscan: segmenting and measuring");
 			const plantscan_ml::TraitsResult r =
-				plantscan_ml::measure_traits(pos, col, nrm, segmentParams(par), scale);
+				plantscan_ml::measure_traits(pos, col, nrm, segmentParams(par), scale, area);
 			progress(cb, 95, "plantscan: reporting");
 			say(std::string(r.table));
 			out["leaf_count"] = QVariant(int(r.leaf_count));
 			out["stem_height"] = QVariant(double(r.stem_height));
 			out["plant_height"] = QVariant(double(r.plant_height));
+			out["plant_leaf_area"] = QVariant(double(r.plant_leaf_area));
 #if PLANTSCAN_ML_API >= 2022
 			out["leaf_ids"] = vector(r.leaf_id);
 			out["leaf_length"] = vector(r.leaf_length);
 			out["leaf_width"] = vector(r.leaf_width);
+			out["leaf_area"] = vector(r.leaf_area);
+#endif
+			postConditionMask = MeshModel::MM_NONE;
+			break;
+		}
+		case FP_PLANT_LEAF_MESHES: {
+			std::vector<int32_t> organ, leaf;
+			if (par.getBool("use_labels")) {
+				leaf = intAttribute(m.cm, f, "leaf");
+				if (!leaf.empty())
+					organ = intAttribute(m.cm, f, "organ");
+			}
+			plantscan_ml::MeshParams mp;
+			const int depth = par.getInt("depth");
+			if (depth < 0)
+				throw MLException("plantscan: depth must be >= 0 (0 = automatic)");
+			mp.depth = uint32_t(depth);
+			mp.trim = double(par.getFloat("trim"));
+			mp.fill_holes = par.getBool("fill_holes");
+			mp.scale = double(par.getFloat("scale"));
+			mp.separate = par.getBool("separate_layers");
+			const vcg::Point3d up = storedUp(m.cm);
+			mp.label_up_x = up[0];
+			mp.label_up_y = up[1];
+			mp.label_up_z = up[2];
+			progress(
+				cb, 10,
+				leaf.empty() ? "plantscan: segmenting, then meshing every leaf"
+							 : "plantscan: meshing every leaf (screened Poisson)");
+			const plantscan_ml::LeafMeshesResult r = plantscan_ml::leaf_meshes(
+				pos, col, nrm, slice(organ), slice(leaf), segmentParams(par), mp);
+			progress(cb, 80, "plantscan: adding the leaf mesh layers");
+			int layers = 0;
+			size_t faces = 0;
+			if (mp.separate) {
+				for (size_t k = 0; k < r.parts.size(); ++k) {
+					const plantscan_ml::LeafPart& part = r.parts[k];
+					MeshModel* nm = addMeshLayer(
+						md, "leaf " + QString::number(part.id), part.positions, part.faces);
+					nm->updateDataMask(MeshModel::MM_VERTCOLOR);
+					const vcg::Color4b c(part.color[0], part.color[1], part.color[2], 255);
+					for (auto& v : nm->cm.vert)
+						v.C() = c;
+					++layers;
+					faces += part.faces.size() / 3;
+					progress(
+						cb, 80 + int(19 * (k + 1) / r.parts.size()),
+						"plantscan: adding the leaf mesh layers");
+				}
+			}
+			else {
+				MeshModel* nm = addMeshLayer(md, "leaves", r.positions, r.faces);
+				nm->updateDataMask(MeshModel::MM_FACECOLOR | MeshModel::MM_FACEQUALITY);
+				auto fl = vcg::tri::Allocator<CMeshO>::AddPerFaceAttribute<Scalarm>(nm->cm, "leaf");
+				size_t k = 0;
+				for (auto& fc : nm->cm.face) {
+					fl[k] = Scalarm(r.face_leaf[k]);
+					fc.Q() = Scalarm(r.face_leaf[k]);
+					fc.C() = vcg::Color4b(
+						r.face_colors[3 * k], r.face_colors[3 * k + 1], r.face_colors[3 * k + 2], 255);
+					++k;
+				}
+				layers = 1;
+				faces = r.faces.size() / 3;
+			}
+			say(std::string(r.log));
+			out["layers"] = QVariant(layers);
+			out["faces"] = QVariant(int(faces));
+			out["total_leaf_area"] = QVariant(double(r.total_area));
+			out["segmented"] = QVariant(bool(r.segmented));
+#if PLANTSCAN_ML_API >= 2022
+			out["leaf_ids"] = vector(r.leaf_id);
 			out["leaf_area"] = vector(r.leaf_area);
 #endif
 			postConditionMask = MeshModel::MM_NONE;
@@ -520,6 +761,7 @@ FilterPlugin::FilterClass FilterPlantscanPlugin::getClass(const QAction* a) cons
 	case FP_PLANT_CLEAN: return FilterClass(FilterPlugin::Cleaning | FilterPlugin::PointSet);
 	case FP_PLANT_SEGMENT:
 		return FilterClass(FilterPlugin::PointSet | FilterPlugin::VertexColoring | FilterPlugin::Quality);
+	case FP_PLANT_LEAF_MESHES: return FilterClass(FilterPlugin::Remeshing | FilterPlugin::PointSet);
 	default: return FilterClass(FilterPlugin::Measure | FilterPlugin::PointSet);
 	}
 }
@@ -551,6 +793,8 @@ MeshFilterInterface::FilterClass FilterPlantscanPlugin::getClass(QAction* a)
 		return FilterClass(
 			MeshFilterInterface::PointSet | MeshFilterInterface::VertexColoring |
 			MeshFilterInterface::Quality);
+	case FP_PLANT_LEAF_MESHES:
+		return FilterClass(MeshFilterInterface::Remeshing | MeshFilterInterface::PointSet);
 	default: return FilterClass(MeshFilterInterface::Measure | MeshFilterInterface::PointSet);
 	}
 }

@@ -1,5 +1,5 @@
 // plantscan's MeshLab filter plugin: plant cleaning, stem/leaf
-// segmentation and trait measurement, computed by the Rust core through
+// segmentation, trait measurement and leaf meshes, computed by the Rust core through
 // the cxx bridge (meshlab-plugin/src/lib.rs). One source for both plugin
 // APIs; see ml_compat.h.
 #pragma once
@@ -15,7 +15,7 @@ class FilterPlantscanPlugin : public QObject, public PS_PLUGIN_INTERFACE
 	Q_INTERFACES(PS_PLUGIN_INTERFACE)
 
 public:
-	enum { FP_PLANT_CLEAN, FP_PLANT_SEGMENT, FP_PLANT_TRAITS };
+	enum { FP_PLANT_CLEAN, FP_PLANT_SEGMENT, FP_PLANT_TRAITS, FP_PLANT_LEAF_MESHES };
 
 	FilterPlantscanPlugin();
 

@@ -24,6 +24,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use nalgebra::{Point3, Vector3};
 use plantscan_core::clean::{self, CleanOptions, Length, RorOptions, VegetationMode, VoxelOptions};
+use plantscan_core::mesh::AreaOptions;
 use plantscan_core::pipeline::{self, Method, PipelineResult, SegmentPipelineOptions};
 use plantscan_core::segment::auto::AutoOptions;
 use plantscan_core::segment::dbscan::DbscanOptions;
@@ -32,7 +33,10 @@ use plantscan_core::segment::kmeans::KmeansOptions;
 use plantscan_core::segment::organ_leaf_color;
 use plantscan_core::{Error, PointCloud};
 
-pub use ffi::{CleanParams, CleanResult, SegmentParams, SegmentResult, TraitsResult};
+pub use ffi::{
+    CleanParams, CleanResult, LeafMeshesResult, LeafPart, MeshParams, SegmentParams, SegmentResult,
+    TraitsResult,
+};
 
 /// The bridge: plain structs and flat arrays only.
 #[cxx::bridge(namespace = "plantscan_ml")]
@@ -155,14 +159,83 @@ mod ffi {
         leaf_length: Vec<f64>,
         /// Leaf width per leaf; NaN = not measured.
         leaf_width: Vec<f64>,
-        /// Leaf area per leaf; NaN = not measured.
+        /// Leaf area per leaf (cm² with a scale, else model units²); NaN =
+        /// not measured (or areas not asked for).
         leaf_area: Vec<f64>,
+        /// Sum of the leaf areas; NaN = none measured.
+        plant_leaf_area: f64,
         /// `cm` or `model units`.
         units: String,
         /// The trait table as `plantscan measure` prints it.
         table: String,
         /// The `traits.json` document.
         json: String,
+    }
+
+    /// Parameters of "Plant: leaf meshes (screened Poisson)"
+    /// (`generate_plant_leaf_meshes`).
+    #[derive(Debug, Clone)]
+    struct MeshParams {
+        /// Octree depth (2..=10); 0 = from each leaf's extent and spacing.
+        depth: u32,
+        /// Trimming: relative sampling density below which the surface is
+        /// cut away (0 < t < 10; 1 = the median density at the samples).
+        trim: f64,
+        /// Fill interior holes after trimming.
+        fill_holes: bool,
+        /// Centimetres per model unit for the reported areas; 0 = model units.
+        scale: f64,
+        /// One part per leaf (true) or one mesh with a per-face leaf id.
+        separate: bool,
+        /// Up axis stored with existing labels (all three 0 = unknown); the
+        /// `up_*` of the segmentation parameters win when given.
+        label_up_x: f64,
+        /// See `label_up_x`.
+        label_up_y: f64,
+        /// See `label_up_x`.
+        label_up_z: f64,
+    }
+
+    /// One leaf's trimmed mesh, with only the vertices its faces use.
+    #[derive(Debug, Clone)]
+    struct LeafPart {
+        /// Leaf id.
+        id: u32,
+        /// Vertex positions, 3 per vertex (model units).
+        positions: Vec<f64>,
+        /// Triangles, 3 vertex indices each.
+        faces: Vec<u32>,
+        /// Area (cm² with a scale, else model units²).
+        area: f64,
+        /// Display colour of the leaf, 3 bytes (as the segmentation's).
+        color: Vec<u8>,
+    }
+
+    /// Leaf meshes and their areas.
+    #[derive(Debug, Clone)]
+    struct LeafMeshesResult {
+        /// With `separate`: one part per meshed leaf, increasing id.
+        parts: Vec<LeafPart>,
+        /// Without `separate`: all leaf meshes, vertex positions (3 each).
+        positions: Vec<f64>,
+        /// Without `separate`: triangles (3 indices each).
+        faces: Vec<u32>,
+        /// Without `separate`: leaf id of every triangle.
+        face_leaf: Vec<i32>,
+        /// Without `separate`: display colour of every triangle, 3 bytes.
+        face_colors: Vec<u8>,
+        /// Every leaf, increasing id (also those without a mesh).
+        leaf_id: Vec<u32>,
+        /// Area per leaf of `leaf_id`; NaN = no area (reason in the log).
+        leaf_area: Vec<f64>,
+        /// Sum of the leaf areas; NaN = none.
+        total_area: f64,
+        /// `cm` or `model units`.
+        units: String,
+        /// Whether the layer was segmented first (it had no `leaf` labels).
+        segmented: bool,
+        /// One line per leaf, then the total.
+        log: String,
     }
 
     extern "Rust" {
@@ -180,14 +253,28 @@ mod ffi {
             normals: &[f64],
             params: &SegmentParams,
         ) -> Result<SegmentResult>;
-        /// Segments then measures; `scale_cm_per_unit` 0 = model units.
+        /// Segments then measures; `scale_cm_per_unit` 0 = model units;
+        /// `area` = also the leaf areas (as `plantscan measure`).
         fn measure_traits(
             positions: &[f64],
             colors: &[f32],
             normals: &[f64],
             params: &SegmentParams,
             scale_cm_per_unit: f64,
+            area: bool,
         ) -> Result<TraitsResult>;
+        /// Leaf meshes of a layer labelled by `leaf` (one per point, with
+        /// `organ` or empty), or, with `leaf` empty, of the segmentation
+        /// `params` describes.
+        fn leaf_meshes(
+            positions: &[f64],
+            colors: &[f32],
+            normals: &[f64],
+            organ: &[i32],
+            leaf: &[i32],
+            params: &SegmentParams,
+            mesh: &MeshParams,
+        ) -> Result<LeafMeshesResult>;
         /// The plantscan version the plugin was built from.
         fn plantscan_version() -> String;
     }
@@ -462,29 +549,63 @@ pub fn segment_flat(
     })
 }
 
-/// Traits of a segmented cloud and their table, exactly as `plantscan
-/// measure` computes and prints them (one implementation, in the core).
-pub use plantscan_core::report::{measure_segmented, trait_table};
+/// Traits of a segmented cloud, their table and leaf areas, exactly as
+/// `plantscan measure` computes and prints them (one implementation, in the
+/// core).
+pub use plantscan_core::report::{
+    fill_leaf_areas, fill_leaf_areas_with, leaf_meshes as core_leaf_meshes, measure_segmented,
+    trait_table,
+};
 
-/// Segments then measures a cloud given as flat arrays; `scale` is cm per
-/// model unit (0 = lengths in model units).
-pub fn traits_flat(
-    positions: &[f64],
-    colors: &[f32],
-    normals: &[f64],
-    p: &SegmentParams,
-    scale: f64,
-) -> Result<TraitsResult, Error> {
+fn check_scale(scale: f64) -> Result<Option<f64>, Error> {
     if !(scale.is_finite() && scale >= 0.0) {
         return Err(Error::option(
             "scale",
             format!("cm per model unit must be finite and >= 0 (0 = model units), got {scale}"),
         ));
     }
+    Ok((scale > 0.0).then_some(scale))
+}
+
+fn area_lines(t: &plantscan_core::traits::PlantTraits) -> String {
+    let u = if t.scale_cm_per_unit.is_some() {
+        "cm²"
+    } else {
+        "model units²"
+    };
+    let cell = |v: Option<f64>| v.map_or("-".to_string(), |a| format!("{a:.4}"));
+    let mut s = format!("leaf area ({u}): total {}", cell(t.plant.leaf_area));
+    for l in &t.leaves {
+        let _ = write!(s, "\n  leaf {:>3}: {}", l.id, cell(l.area));
+        for n in l.notes.iter().filter(|n| n.starts_with("area:")) {
+            let _ = write!(s, " ({n})");
+        }
+    }
+    s
+}
+
+/// Segments then measures a cloud given as flat arrays; `scale` is cm per
+/// model unit (0 = lengths in model units); `area` also fills the leaf
+/// areas (`plantscan measure` without `--no-area`).
+pub fn traits_flat(
+    positions: &[f64],
+    colors: &[f32],
+    normals: &[f64],
+    p: &SegmentParams,
+    scale: f64,
+    area: bool,
+) -> Result<TraitsResult, Error> {
+    let scale = check_scale(scale)?;
     let opts = segment_options(p)?;
     let cloud = cloud_from(positions, colors, normals)?;
     let r = pipeline::segment_cloud(&cloud, &opts)?;
-    let t = measure_segmented(&cloud, &r, (scale > 0.0).then_some(scale))?;
+    let mut t = measure_segmented(&cloud, &r, scale)?;
+    let mut table = trait_table(&t);
+    if area {
+        fill_leaf_areas(&mut t, &cloud, &r, false)?;
+        table.push('\n');
+        table.push_str(&area_lines(&t));
+    }
     let nan = |v: Option<f64>| v.unwrap_or(f64::NAN);
     Ok(TraitsResult {
         leaf_count: t.plant.leaf_count as u32,
@@ -494,10 +615,230 @@ pub fn traits_flat(
         leaf_length: t.leaves.iter().map(|l| nan(l.length)).collect(),
         leaf_width: t.leaves.iter().map(|l| nan(l.width)).collect(),
         leaf_area: t.leaves.iter().map(|l| nan(l.area)).collect(),
+        plant_leaf_area: nan(t.plant.leaf_area),
         units: t.units.clone(),
-        table: trait_table(&t),
+        table,
         json: serde_json::to_string_pretty(&t)
             .map_err(|e| Error::InvalidInput(format!("traits as JSON: {e}")))?,
+    })
+}
+
+/// The area options `m` describes (validated; errors name `depth` and
+/// `trim`), meshes kept.
+pub fn area_options(m: &MeshParams) -> Result<AreaOptions, Error> {
+    let mut o = AreaOptions {
+        depth: (m.depth != 0).then_some(m.depth),
+        keep_meshes: true,
+        ..AreaOptions::default()
+    };
+    o.trim.threshold = m.trim;
+    o.trim.fill_holes = m.fill_holes;
+    o.validate()?;
+    Ok(o)
+}
+
+/// The labels of a layer: `leaf` (one per point, >= 0) and `organ` (one per
+/// point or empty).
+fn labels(n: usize, organ: &[i32], leaf: &[i32]) -> Result<(Option<Vec<u8>>, Vec<u32>), Error> {
+    if leaf.len() != n || !(organ.is_empty() || organ.len() == n) {
+        return Err(Error::InvalidInput(format!(
+            "{} leaf and {} organ labels for {n} points",
+            leaf.len(),
+            organ.len()
+        )));
+    }
+    let leaf = leaf
+        .iter()
+        .map(|&l| u32::try_from(l))
+        .collect::<Result<Vec<u32>, _>>()
+        .map_err(|_| Error::InvalidInput("the `leaf` attribute has negative values".into()))?;
+    let organ = (!organ.is_empty()).then(|| {
+        organ
+            .iter()
+            .map(|&o| u8::try_from(o).unwrap_or(u8::MAX))
+            .collect()
+    });
+    Ok((organ, leaf))
+}
+
+fn leaf_color(id: u32) -> [u8; 3] {
+    organ_leaf_color(plantscan_core::segment::ORGAN_LEAF, id).map(|c| (c * 255.0).round() as u8)
+}
+
+/// Leaf meshes of a cloud given as flat arrays: from its labels (`leaf`
+/// one per point; `organ` one per point or empty) or, with `leaf` empty,
+/// segmented first as `p` says (then exactly `plantscan measure --meshes`'s
+/// `leaves.ply`, through [`fill_leaf_areas_with`]).
+pub fn leaf_meshes_flat(
+    positions: &[f64],
+    colors: &[f32],
+    normals: &[f64],
+    organ: &[i32],
+    leaf: &[i32],
+    p: &SegmentParams,
+    m: &MeshParams,
+) -> Result<LeafMeshesResult, Error> {
+    let scale = check_scale(m.scale)?;
+    let aopts = area_options(m)?;
+    let opts = segment_options(p)?;
+    let cloud = cloud_from(positions, colors, normals)?;
+    let mut log = String::new();
+    let segmented = leaf.is_empty();
+    let (ids, areas, mesh) = if segmented {
+        let r = pipeline::segment_cloud(&cloud, &opts)?;
+        let mut t = measure_segmented(&cloud, &r, scale)?;
+        let mesh = fill_leaf_areas_with(&mut t, &cloud, &r, &aopts)?;
+        for l in &t.leaves {
+            for n in l.notes.iter().filter(|n| n.starts_with("area:")) {
+                let _ = writeln!(log, "leaf {}: {n}", l.id);
+            }
+        }
+        let ids: Vec<u32> = t.leaves.iter().map(|l| l.id).collect();
+        let areas: Vec<Option<f64>> = t.leaves.iter().map(|l| l.area).collect();
+        (ids, areas, mesh)
+    } else {
+        let (organ, leaf) = labels(cloud.len(), organ, leaf)?;
+        let up = opts
+            .up
+            .or_else(|| given_up(m.label_up_x, m.label_up_y, m.label_up_z))
+            .unwrap_or_else(|| {
+                let _ = writeln!(
+                    log,
+                    "note: no up axis with the labels or in the parameters: +z assumed"
+                );
+                Vector3::z()
+            });
+        if !(up.iter().all(|c| c.is_finite()) && up.norm() > 0.0) {
+            return Err(Error::option("up", "must be a finite, non-zero vector"));
+        }
+        let up = up / up.norm();
+        let (la, mesh) = core_leaf_meshes(&cloud, organ.as_deref(), &leaf, up, &aopts)?;
+        let s2 = scale.map_or(1.0, |s| s * s);
+        for l in &la {
+            if let Some(reason) = &l.reason {
+                let _ = writeln!(log, "leaf {}: area: {reason}", l.id);
+            }
+        }
+        let ids = la.iter().map(|l| l.id).collect();
+        let areas = la.iter().map(|l| l.area.map(|a| a * s2)).collect();
+        (ids, areas, mesh)
+    };
+    if ids.is_empty() {
+        return Err(Error::InvalidInput(
+            "no leaves to mesh: the layer has no leaf points (segment a plant first, or check \
+             its `leaf` attribute)"
+                .into(),
+        ));
+    }
+    let face_leaf: Vec<i32> = match mesh.face_properties.iter().find(|p| p.name == "leaf") {
+        Some(plantscan_core::cloud::Property {
+            values: plantscan_core::cloud::PropertyValues::I32(v),
+            ..
+        }) => v.clone(),
+        _ => vec![0; mesh.faces.len()],
+    };
+    if mesh.faces.is_empty() {
+        return Err(Error::InvalidInput(format!(
+            "no leaf could be meshed ({} leaves): {}",
+            ids.len(),
+            log.trim_end().replace('\n', "; ")
+        )));
+    }
+    let units = if scale.is_some() { "cm" } else { "model units" };
+    let area_of = |id: u32| {
+        ids.iter()
+            .position(|&i| i == id)
+            .and_then(|k| areas[k])
+            .unwrap_or(f64::NAN)
+    };
+    let mut parts = Vec::new();
+    if m.separate {
+        let mut ids_with_faces: Vec<i32> = face_leaf.clone();
+        ids_with_faces.dedup();
+        for id in ids_with_faces {
+            let mut map = vec![u32::MAX; mesh.vertices.len()];
+            let (mut pos, mut faces) = (Vec::new(), Vec::new());
+            for (f, _) in mesh.faces.iter().zip(&face_leaf).filter(|(_, l)| **l == id) {
+                for &v in f {
+                    let v = v as usize;
+                    if map[v] == u32::MAX {
+                        map[v] = (pos.len() / 3) as u32;
+                        let q = mesh.vertices.positions[v];
+                        pos.extend_from_slice(&[q.x, q.y, q.z]);
+                    }
+                    faces.push(map[v]);
+                }
+            }
+            parts.push(LeafPart {
+                id: id as u32,
+                positions: pos,
+                faces,
+                area: area_of(id as u32),
+                color: leaf_color(id as u32).to_vec(),
+            });
+        }
+    }
+    let total: Vec<f64> = areas.iter().flatten().copied().collect();
+    let total_area = if total.is_empty() {
+        f64::NAN
+    } else {
+        total.iter().sum()
+    };
+    let u2 = if scale.is_some() {
+        "cm²"
+    } else {
+        "model units²"
+    };
+    let mut lines = String::new();
+    for (k, id) in ids.iter().enumerate() {
+        let faces = face_leaf.iter().filter(|&&l| l == *id as i32).count();
+        match areas[k] {
+            Some(a) => {
+                let _ = writeln!(lines, "leaf {id}: area {a:.4} {u2}, {faces} faces");
+            }
+            None => {
+                let _ = writeln!(lines, "leaf {id}: no area, no mesh");
+            }
+        }
+    }
+    let _ = write!(
+        lines,
+        "plantscan leaf meshes: {} of {} leaves meshed, total leaf area {total_area:.4} {u2}",
+        ids.iter()
+            .filter(|&&id| face_leaf.contains(&(id as i32)))
+            .count(),
+        ids.len()
+    );
+    log.push_str(&lines);
+    let (positions, faces, face_leaf) = if m.separate {
+        (Vec::new(), Vec::new(), Vec::new())
+    } else {
+        (
+            mesh.vertices
+                .positions
+                .iter()
+                .flat_map(|p| [p.x, p.y, p.z])
+                .collect(),
+            mesh.faces.iter().flatten().copied().collect(),
+            face_leaf,
+        )
+    };
+    let face_colors = face_leaf
+        .iter()
+        .flat_map(|&l| leaf_color(l as u32))
+        .collect();
+    Ok(LeafMeshesResult {
+        parts,
+        face_colors,
+        positions,
+        faces,
+        face_leaf,
+        leaf_area: ids.iter().map(|&id| area_of(id)).collect(),
+        leaf_id: ids,
+        total_area,
+        units: units.to_string(),
+        segmented,
+        log,
     })
 }
 
@@ -527,9 +868,24 @@ fn measure_traits(
     normals: &[f64],
     params: &SegmentParams,
     scale_cm_per_unit: f64,
+    area: bool,
 ) -> Result<TraitsResult, String> {
     guard("traits", || {
-        traits_flat(positions, colors, normals, params, scale_cm_per_unit)
+        traits_flat(positions, colors, normals, params, scale_cm_per_unit, area)
+    })
+}
+
+fn leaf_meshes(
+    positions: &[f64],
+    colors: &[f32],
+    normals: &[f64],
+    organ: &[i32],
+    leaf: &[i32],
+    params: &SegmentParams,
+    mesh: &MeshParams,
+) -> Result<LeafMeshesResult, String> {
+    guard("leaf meshes", || {
+        leaf_meshes_flat(positions, colors, normals, organ, leaf, params, mesh)
     })
 }
 

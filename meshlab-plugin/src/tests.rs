@@ -55,8 +55,8 @@ fn bad_arrays_are_errors_not_panics() {
         .contains("colour"));
     let nan = vec![f64::NAN; 300];
     assert!(segment_cloud(&nan, &[], &[], &p).is_err());
-    assert!(measure_traits(&nan, &[], &[], &p, 0.0).is_err());
-    assert!(measure_traits(&[0.0; 3], &[], &[], &p, -1.0)
+    assert!(measure_traits(&nan, &[], &[], &p, 0.0, true).is_err());
+    assert!(measure_traits(&[0.0; 3], &[], &[], &p, -1.0, false)
         .unwrap_err()
         .contains("scale"));
     let c = CleanParams {
@@ -119,7 +119,7 @@ fn flat_traits_equal_measure_segmented() {
     let c = plant();
     let (pos, col) = flat(&c);
     let p = seg_params(0);
-    let t = traits_flat(&pos, &col, &[], &p, 1.0).unwrap();
+    let t = traits_flat(&pos, &col, &[], &p, 1.0, false).unwrap();
     let r = pipeline::segment_cloud(&c, &segment_options(&p).unwrap()).unwrap();
     let d = measure_segmented(&c, &r, Some(1.0)).unwrap();
     assert_eq!(t.leaf_count as usize, d.plant.leaf_count);
@@ -164,4 +164,145 @@ fn cleaning_keeps_a_subset_with_sources() {
     }
     assert!(r.ground_found);
     assert!(r.log.contains("ground"), "{}", r.log);
+}
+
+fn mesh_params(separate: bool) -> MeshParams {
+    MeshParams {
+        depth: 0,
+        trim: 0.5,
+        fill_holes: true,
+        scale: 0.0,
+        separate,
+        label_up_x: 0.0,
+        label_up_y: 0.0,
+        label_up_z: 0.0,
+    }
+}
+
+#[test]
+fn traits_with_area_are_the_cores_fill_leaf_areas() {
+    let c = plant();
+    let (pos, col) = flat(&c);
+    let p = seg_params(0);
+    let t = traits_flat(&pos, &col, &[], &p, 2.0, true).unwrap();
+    let r = pipeline::segment_cloud(&c, &segment_options(&p).unwrap()).unwrap();
+    let mut d = measure_segmented(&c, &r, Some(2.0)).unwrap();
+    fill_leaf_areas(&mut d, &c, &r, false).unwrap();
+    let want: Vec<f64> = d
+        .leaves
+        .iter()
+        .map(|l| l.area.unwrap_or(f64::NAN))
+        .collect();
+    assert!(
+        want.iter().filter(|a| a.is_finite()).count() >= 2,
+        "{want:?}"
+    );
+    assert_eq!(t.leaf_area.len(), want.len());
+    for (g, w) in t.leaf_area.iter().zip(&want) {
+        assert!(g == w || (g.is_nan() && w.is_nan()), "{g} vs {w}");
+    }
+    assert_eq!(t.plant_leaf_area, d.plant.leaf_area.unwrap());
+    assert!(t.table.contains("leaf area (cm²)"), "{}", t.table);
+    // without area: NaN, as `plantscan measure --no-area`
+    let n = traits_flat(&pos, &col, &[], &p, 2.0, false).unwrap();
+    assert!(n.leaf_area.iter().all(|a| a.is_nan()) && n.plant_leaf_area.is_nan());
+}
+
+fn faces_by_leaf(face_leaf: &[i32]) -> std::collections::BTreeMap<i32, usize> {
+    let mut m = std::collections::BTreeMap::new();
+    for &l in face_leaf {
+        *m.entry(l).or_insert(0) += 1;
+    }
+    m
+}
+
+#[test]
+fn leaf_meshes_equal_measure_meshes_whether_segmented_here_or_labelled_before() {
+    let c = plant();
+    let (pos, col) = flat(&c);
+    let p = seg_params(0);
+    // the CLI's path: measure_segmented + fill_leaf_areas(keep_meshes)
+    let r = pipeline::segment_cloud(&c, &segment_options(&p).unwrap()).unwrap();
+    let mut d = measure_segmented(&c, &r, None).unwrap();
+    let mesh = fill_leaf_areas(&mut d, &c, &r, true).unwrap();
+    let want_faces = match &mesh.face_properties[0].values {
+        plantscan_core::cloud::PropertyValues::I32(v) => faces_by_leaf(v),
+        v => panic!("{v:?}"),
+    };
+    assert!(want_faces.len() >= 2, "{want_faces:?}");
+
+    // segmented by the filter, one mesh with per-face leaf ids
+    let one = leaf_meshes_flat(&pos, &col, &[], &[], &[], &p, &mesh_params(false)).unwrap();
+    assert!(one.segmented && one.parts.is_empty());
+    assert_eq!(one.faces.len(), 3 * mesh.faces.len());
+    assert_eq!(faces_by_leaf(&one.face_leaf), want_faces);
+    assert_eq!(one.face_colors.len(), one.faces.len());
+    assert_eq!(
+        one.leaf_id,
+        d.leaves.iter().map(|l| l.id).collect::<Vec<_>>()
+    );
+    for (a, l) in one.leaf_area.iter().zip(&d.leaves) {
+        assert_eq!(a.to_bits(), l.area.unwrap_or(f64::NAN).to_bits());
+    }
+
+    // labelled by the segmentation filter (labels + its up axis), one part per leaf
+    let s = segment_flat(&pos, &col, &[], &p).unwrap();
+    let mut m = mesh_params(true);
+    (m.label_up_x, m.label_up_y, m.label_up_z) = (s.up_x, s.up_y, s.up_z);
+    let sep = leaf_meshes_flat(&pos, &col, &[], &s.organ, &s.leaf, &p, &m).unwrap();
+    assert!(!sep.segmented);
+    assert_eq!(sep.parts.len(), want_faces.len());
+    for part in &sep.parts {
+        assert_eq!(
+            part.faces.len() / 3,
+            want_faces[&(part.id as i32)],
+            "leaf {}",
+            part.id
+        );
+        assert!(part
+            .faces
+            .iter()
+            .all(|&v| (v as usize) < part.positions.len() / 3));
+        let k = d.leaves.iter().position(|l| l.id == part.id).unwrap();
+        let want = d.leaves[k].area.unwrap();
+        assert!(
+            (part.area - want).abs() <= 1e-9 * want,
+            "{} vs {want}",
+            part.area
+        );
+        assert_eq!(part.color.len(), 3);
+    }
+    assert!(sep.log.contains("total leaf area"), "{}", sep.log);
+
+    // a scale gives cm²
+    let mut m2 = mesh_params(true);
+    m2.scale = 10.0;
+    let cm = leaf_meshes_flat(&pos, &col, &[], &[], &[], &p, &m2).unwrap();
+    assert!((cm.total_area - 100.0 * one.total_area).abs() <= 1e-9 * cm.total_area);
+    assert_eq!(cm.units, "cm");
+}
+
+#[test]
+fn leaf_meshes_refuse_leafless_layers_and_bad_parameters() {
+    let c = plant();
+    let (pos, col) = flat(&c);
+    let p = seg_params(0);
+    let n = c.len();
+    let zeros = vec![0; n];
+    let e = leaf_meshes(&pos, &col, &[], &[], &zeros, &p, &mesh_params(true)).unwrap_err();
+    assert!(e.contains("no leaves"), "{e}");
+    let mut m = mesh_params(true);
+    m.depth = 12;
+    let e = leaf_meshes(&pos, &col, &[], &[], &[], &p, &m).unwrap_err();
+    assert!(e.contains("depth"), "{e}");
+    let mut m = mesh_params(true);
+    m.trim = 0.0;
+    let e = leaf_meshes(&pos, &col, &[], &[], &[], &p, &m).unwrap_err();
+    assert!(e.contains("trim"), "{e}");
+    let e = leaf_meshes(&pos, &col, &[], &[], &[1, 2], &p, &mesh_params(true)).unwrap_err();
+    assert!(e.contains("labels"), "{e}");
+    let mut neg = vec![1; n];
+    neg[0] = -1;
+    let e = leaf_meshes(&pos, &col, &[], &[], &neg, &p, &mesh_params(true)).unwrap_err();
+    assert!(e.contains("negative"), "{e}");
 }

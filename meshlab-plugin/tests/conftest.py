@@ -56,12 +56,13 @@ def plants(tmp_path_factory) -> dict:
             "--seed", str(seed),
             "--out", str(d),
         )
-        # Leaf areas are not in the MeshLab filters yet.
-        run_cli("measure", str(d / "plant.ply"), "--out", str(d / "m"), "--scale", "1", "--no-area")
+        # With leaf areas and the leaf meshes (leaves.ply, per-face `leaf`).
+        run_cli("measure", str(d / "plant.ply"), "--out", str(d / "m"), "--scale", "1", "--meshes")
         run_cli("segment", str(d / "plant.ply"), "--out", str(d / "s"))
         out[species] = {
             "ply": d / "plant.ply",
             "traits": json.loads((d / "m/traits.json").read_text()),
+            "leaves": d / "m/leaves.ply",
             "segmented": d / "s/segmented.ply",
             "segmentation": json.loads((d / "s/segmentation.json").read_text()),
         }

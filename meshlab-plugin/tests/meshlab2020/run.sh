@@ -46,7 +46,8 @@ check() { # name, command...
 # 1. the filters are registered
 server -d "$work/filters.txt" >"$work/dump.log" 2>&1 || true
 check "filters listed" grep -q "Plant: segment stem and leaves" "$work/filters.txt"
-check "all three filters" bash -c "[ \$(grep -c '^\\*Plant: \\|Plant: ' '$work/filters.txt') -ge 3 ]"
+check "all four filters" bash -c "[ \$(grep -c '^\\*Plant: \\|Plant: ' '$work/filters.txt') -ge 4 ]"
+check "leaf meshes filter listed" grep -q "Plant: leaf meshes (screened Poisson)" "$work/filters.txt"
 
 # 2. segmentation of a synthetic plant, compared with the CLI
 "$bin" --quiet synth --species tomato --stage 0.5 --points 8000 --seed 4 --out "$work/plant" --no-ground
@@ -129,6 +130,46 @@ set -e
 # signal (128 + n, n < 64).
 check "NaN cloud: script fails, no crash (exit $rc)" bash -c "[ $rc != 0 ] && { [ $rc -lt 128 ] || [ $rc = 255 ]; }"
 check "NaN cloud: filter failure reported" grep -q "Problem with filter: Plant: segment" "$work/nan_server.log" "$work/nan.log"
+
+# 5. leaf meshes in one layer after segmentation, against `plantscan measure --meshes`
+"$bin" --quiet measure "$work/plant/plant.ply" --out "$work/m" --meshes
+cat >"$work/leaves.mlx" <<'MLX'
+<!DOCTYPE FilterScript>
+<FilterScript>
+ <filter name="Plant: segment stem and leaves">
+  <Param type="RichEnum" value="0" name="method" enum_cardinality="4" enum_val0="auto" enum_val1="euclidean" enum_val2="dbscan" enum_val3="kmeans" description="Method" tooltip=""/>
+  <Param type="RichFloat" value="0" name="radius" description="Radius" tooltip=""/>
+  <Param type="RichInt" value="0" name="min_points" description="Min points" tooltip=""/>
+  <Param type="RichBool" value="true" name="clean" description="Clean first" tooltip=""/>
+  <Param type="RichFloat" value="0" name="up_x" description="Up X" tooltip=""/>
+  <Param type="RichFloat" value="0" name="up_y" description="Up Y" tooltip=""/>
+  <Param type="RichFloat" value="0" name="up_z" description="Up Z" tooltip=""/>
+ </filter>
+ <filter name="Plant: leaf meshes (screened Poisson)">
+  <Param type="RichBool" value="true" name="use_labels" description="Use the layer's labels" tooltip=""/>
+  <Param type="RichEnum" value="0" name="method" enum_cardinality="4" enum_val0="auto" enum_val1="euclidean" enum_val2="dbscan" enum_val3="kmeans" description="Method" tooltip=""/>
+  <Param type="RichFloat" value="0" name="radius" description="Radius" tooltip=""/>
+  <Param type="RichInt" value="0" name="min_points" description="Min points" tooltip=""/>
+  <Param type="RichBool" value="true" name="clean" description="Clean first" tooltip=""/>
+  <Param type="RichFloat" value="0" name="up_x" description="Up X" tooltip=""/>
+  <Param type="RichFloat" value="0" name="up_y" description="Up Y" tooltip=""/>
+  <Param type="RichFloat" value="0" name="up_z" description="Up Z" tooltip=""/>
+  <Param type="RichInt" value="0" name="depth" description="Octree depth" tooltip=""/>
+  <Param type="RichFloat" value="0.5" name="trim" description="Trim density" tooltip=""/>
+  <Param type="RichBool" value="true" name="fill_holes" description="Fill holes" tooltip=""/>
+  <Param type="RichBool" value="false" name="separate_layers" description="One layer per leaf" tooltip=""/>
+  <Param type="RichFloat" value="1" name="scale" description="Scale (cm per unit)" tooltip=""/>
+ </filter>
+</FilterScript>
+MLX
+set +e
+server -i "$work/plant/plant.ply" -o "$work/leaves_out.ply" -m fq fc -s "$work/leaves.mlx" -l "$work/leaves.log" >"$work/leaves_server.log" 2>&1
+rc=$?
+set -e
+check "leaf meshes script exits 0" test "$rc" = 0
+[ "$rc" = 0 ] || tail -n 30 "$work/leaves_server.log"
+check "leaf meshes equal plantscan measure --meshes" "$py" "$here/compare_leaves.py" "$work/leaves_out.ply" "$work/m/leaves.ply"
+check "leaf areas logged" grep -q "total leaf area" "$work/leaves.log"
 
 echo "meshlab2020: $pass passed, $fail failed"
 [ "$fail" = 0 ]
