@@ -69,6 +69,8 @@ enum Command {
     Colmap(commands::colmap::Args),
     /// Screened Poisson surface of a cloud (optionally trimmed to the samples).
     Mesh(commands::mesh::Args),
+    /// MeshLab plugin: `install` it where pymeshlab or MeshLab loads it.
+    Meshlab(commands::meshlab::Args),
 }
 
 /// Options shared by every command once parsed.
@@ -119,6 +121,7 @@ fn main() -> ExitCode {
         Command::Batch(a) => commands::batch::run(a, g),
         Command::Colmap(a) => commands::colmap::run(a, g),
         Command::Mesh(a) => commands::mesh::run(a, g),
+        Command::Meshlab(a) => commands::meshlab::run(a, g),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

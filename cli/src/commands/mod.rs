@@ -7,6 +7,7 @@ pub mod demo;
 pub mod info;
 pub mod measure;
 pub mod mesh;
+pub mod meshlab;
 pub mod segment;
 pub mod synth;
 
