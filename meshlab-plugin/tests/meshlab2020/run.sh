@@ -73,6 +73,7 @@ cat >"$work/segment.mlx" <<'MLX'
   <Param type="RichFloat" value="0" name="up_y" description="Up Y" tooltip=""/>
   <Param type="RichFloat" value="0" name="up_z" description="Up Z" tooltip=""/>
   <Param type="RichFloat" value="1" name="scale" description="Scale (cm per unit)" tooltip=""/>
+  <Param type="RichBool" value="true" name="area" description="Leaf area" tooltip=""/>
  </filter>
 </FilterScript>
 MLX
@@ -85,6 +86,7 @@ check "segment script exits 0" test "$rc" = 0
 check "output written" test -s "$work/out.ply"
 check "labels equal plantscan segment" "$py" "$here/compare_ply.py" "$work/out.ply" "$work/seg/segmented.ply"
 check "trait table logged" grep -q "plant: .* leaves, stem height" "$work/seg.log"
+check "leaf areas logged" grep -q "leaf area (cm²): total [0-9]" "$work/seg.log"
 
 # 3. cleaning a plant with ground: a new, smaller layer is the output
 "$bin" --quiet synth --species maize --stage 0.5 --points 8000 --seed 2 --out "$work/ground"
@@ -169,7 +171,7 @@ set -e
 check "leaf meshes script exits 0" test "$rc" = 0
 [ "$rc" = 0 ] || tail -n 30 "$work/leaves_server.log"
 check "leaf meshes equal plantscan measure --meshes" "$py" "$here/compare_leaves.py" "$work/leaves_out.ply" "$work/m/leaves.ply"
-check "leaf areas logged" grep -q "total leaf area" "$work/leaves.log"
+check "leaf mesh areas logged" grep -q "total leaf area" "$work/leaves.log"
 
 echo "meshlab2020: $pass passed, $fail failed"
 [ "$fail" = 0 ]
