@@ -162,18 +162,25 @@ fn install_meshlab2020_uses_debians_multiarch_layout_and_an_explicit_plugin() {
 fn missing_or_wrong_plugins_and_options_are_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let prefix = dir.path().join("prefix");
-    // nothing built: exit 3 naming the build command
-    let o = plantscan_in(
-        dir.path(),
-        &[
+    // nothing built: exit 3 naming the build command. A link to the binary
+    // outside this build's target dir, so a plugin built there is not found.
+    let exe = dir.path().join("bin/profile/plantscan");
+    std::fs::create_dir_all(exe.parent().unwrap()).unwrap();
+    if std::fs::hard_link(env!("CARGO_BIN_EXE_plantscan"), &exe).is_err() {
+        std::fs::copy(env!("CARGO_BIN_EXE_plantscan"), &exe).unwrap();
+    }
+    let o = Command::new(&exe)
+        .args([
             "meshlab",
             "install",
             "--prefix",
             p(&prefix),
             "--variant",
             "gui",
-        ],
-    );
+        ])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(3), "{}", text(&o));
     assert!(
         String::from_utf8_lossy(&o.stderr).contains("meshlab-plugin/build.sh gui"),
