@@ -38,23 +38,11 @@ fn json_of(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
-/// traits.json without the wall times, leaf areas to 10 significant
-/// digits: the Poisson solver's parallel sums differ in the last bits
-/// between thread counts (measured: 91.55621492900084 vs …082), and batch
-/// runs on its own rayon pool.
+/// traits.json without the wall times. Leaf areas are compared exactly:
+/// the Poisson solver's parallel sums are fixed-chunk and ordered, so batch
+/// (its own rayon pool) and measure give the same bits.
 fn untimed(mut v: serde_json::Value) -> serde_json::Value {
-    fn round(x: &mut serde_json::Value) {
-        if let Some(a) = x.as_f64() {
-            *x = serde_json::json!(format!("{a:.9e}"));
-        }
-    }
     v["method"]["timings"] = serde_json::Value::Null;
-    round(&mut v["plant"]["leaf_area"]);
-    if let Some(leaves) = v["leaves"].as_array_mut() {
-        for l in leaves {
-            round(&mut l["area"]);
-        }
-    }
     v
 }
 
