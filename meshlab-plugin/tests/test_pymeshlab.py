@@ -339,10 +339,38 @@ def test_two_million_points_do_not_crash(ms):
     ground = np.stack(
         [rng.uniform(-20, 20, n // 2), rng.uniform(-20, 20, n // 2), rng.normal(0, 0.01, n // 2)], 1
     )
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=np.concatenate([stem, ground])))
+    big = pymeshlab.Mesh(vertex_matrix=np.concatenate([stem, ground]))
+    ms.add_mesh(big)
     try:
         out = ms.apply_filter("compute_plant_cleaning", voxel_size=0.5)
         assert out["kept_points"] > 0
     except pymeshlab.PyMeshLabException as e:  # a clear refusal is fine, a crash is not
         assert "plantscan" in str(e)
     assert ms.current_mesh().vertex_number() > 0
+    # The whole 2 M points through segmentation and the leaf-mesh filter
+    # (a stem without leaves: a clear "no leaves" error, or meshes).
+    ms.add_mesh(big)
+    try:
+        out = ms.apply_filter("generate_plant_leaf_meshes")
+        assert out["layers"] >= 0
+    except pymeshlab.PyMeshLabException as e:
+        assert "plantscan" in str(e)
+    assert ms.mesh_number() >= 2
+
+
+def test_the_vertex_selection_is_ignored(ms, plants):
+    """The filters act on every vertex: with no vertex selected, or only
+    some, the labels are those of the whole cloud."""
+    ms.load_new_mesh(str(plants["tomato"]["ply"]))
+    ref_count = ms.apply_filter("compute_plant_segmentation")["leaf_count"]
+    ref = ms.current_mesh().vertex_custom_scalar_attribute_array("leaf").copy()
+    for select in ("none", "some"):
+        ms.load_new_mesh(str(plants["tomato"]["ply"]))
+        if select == "none":
+            ms.apply_filter("set_selection_none")
+        else:
+            ms.apply_filter("compute_selection_by_condition_per_vertex", condselect="z < 5")
+        out = ms.apply_filter("compute_plant_segmentation")
+        assert out["leaf_count"] == ref_count, select
+        leaf = ms.current_mesh().vertex_custom_scalar_attribute_array("leaf")
+        assert np.array_equal(leaf, ref), select
