@@ -149,6 +149,38 @@ fn curled_leaf_length_within_two_percent() {
     }
 }
 
+/// Stem height along a stem whose top leaf's petiole continues the main
+/// chain (young chilli and tomato): the thin-tail cut and the spline
+/// centreline keep the highest attachment at its node. Before them the
+/// young chilli read +15…+25 %.
+#[test]
+fn stem_height_of_young_stemmed_plants_within_three_percent() {
+    let mut apes = Vec::new();
+    for (sp, seed) in [
+        (Species::Chilli, 2),
+        (Species::Chilli, 3),
+        (Species::Tomato, 1),
+    ] {
+        // The evaluation's density (150 000 points; traits_eval).
+        let mut o = SynthOptions::preset(sp, 0.3).with_seed(seed);
+        o.target_points = Some(150_000);
+        o.ground = false;
+        o.holes = 6;
+        let p = synth::generate(&o).unwrap();
+        let t = traits_of(&p);
+        let h = t.plant.stem_height.expect("stem height");
+        let ape = 100.0 * (h - p.truth.stem_height).abs() / p.truth.stem_height;
+        eprintln!(
+            "{sp:?} seed {seed}: stem {h:.3} vs {:.3} cm ({ape:.2} %)",
+            p.truth.stem_height
+        );
+        assert!(ape < 6.0, "{sp:?} seed {seed}: {ape:.2} %");
+        apes.push(ape);
+    }
+    let mape = apes.iter().sum::<f64>() / apes.len() as f64;
+    assert!(mape <= 3.0, "stem height MAPE {mape:.2} %");
+}
+
 #[test]
 fn degenerate_inputs_give_clear_results() {
     // nalgebra is not a dependency of this crate: take the point and vector

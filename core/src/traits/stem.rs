@@ -430,30 +430,44 @@ const KNOT_RADII: f64 = 4.0;
 
 /// Start of a thin tail of the main chain, from the point counts of its
 /// pieces (slices of equal thickness, so a count is proportional to the
-/// tube's circumference): the longest suffix (at least [`TAIL_MIN`]
-/// pieces, starting in the upper half) whose every count is under
-/// [`TAIL_RATIO`] times the median count of the [`TAIL_REF`] pieces below
-/// it. Petioles are a third of the stem's radius or less; ring radii are
-/// no use for this, noise inflates a thin tube's. A tapering stem or one
-/// side of it lost to a hole stays above the ratio.
+/// tube's circumference): the longest suffix of at least [`TAIL_MIN`]
+/// pieces and at most [`TAIL_MAX_FRACTION`] of the chain whose every count
+/// is under [`TAIL_RATIO`] times both the median count of the [`TAIL_REF`]
+/// pieces below it and the chain's median count (which must be at least
+/// [`TAIL_MIN_COUNT`] points: sparse stems give no reliable counts).
+/// Petioles are a third of the stem's radius or less; ring radii are no
+/// use for this, noise inflates a thin tube's. A tapering stem, one side of
+/// it lost to a hole, or a sparse upper stem stays above the ratio or the
+/// length bound.
 fn thin_tail(counts: &[f64]) -> Option<usize> {
     let n = counts.len();
     if n < 2 * TAIL_MIN + 2 {
         return None;
     }
-    (n / 2..=n - TAIL_MIN).find(|&k| {
+    let global = median(counts)?;
+    if global < TAIL_MIN_COUNT {
+        return None;
+    }
+    let first = n - ((TAIL_MAX_FRACTION * n as f64).floor() as usize).max(TAIL_MIN);
+    (first..=n - TAIL_MIN).find(|&k| {
         let lo = k.saturating_sub(TAIL_REF);
-        median(&counts[lo..k])
-            .is_some_and(|r| r > 0.0 && counts[k..].iter().all(|&x| x < TAIL_RATIO * r))
+        median(&counts[lo..k]).is_some_and(|r| {
+            let cap = TAIL_RATIO * r.min(global);
+            r > 0.0 && counts[k..].iter().all(|&x| x < cap)
+        })
     })
 }
 
 /// Fewest pieces in a thin tail ([`thin_tail`]).
 const TAIL_MIN: usize = 3;
+/// Longest thin tail, as a fraction of the main chain's pieces.
+const TAIL_MAX_FRACTION: f64 = 0.25;
 /// Pieces below a thin tail that give the stem's count there.
 const TAIL_REF: usize = 8;
 /// Largest tail count, as a fraction of the stem's count below it.
 const TAIL_RATIO: f64 = 0.5;
+/// Smallest median piece count for which counts are trusted.
+const TAIL_MIN_COUNT: f64 = 12.0;
 
 /// Closest points between the segment `a + s·e` (s ∈ [0, 1]) and the
 /// backward ray `p + t·d` (t ≤ 0, `d` unit): returns `(s, t)`.
