@@ -4,8 +4,9 @@
 # `import plantscan` and runs the pytest suite (incl. a Dask LocalCluster)
 # against the release CLI (Python results must equal the CLI's).
 # Safe to re-run; installs only what is missing. Called by test-all.sh.
-# Set PLANTSCAN_PY_EXTRAS="open3d-cpu pymeshlab" to also test the interop
-# helpers (off by default: large downloads; see docs/python.md).
+# pycolmap 4.2.1 is installed for the pycolmap interop test; set
+# PLANTSCAN_PY_EXTRAS="open3d-cpu pymeshlab" to also test the Open3D and
+# pymeshlab helpers (off by default: large downloads; see docs/python.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 say() { printf '\n==> %s\n' "$*"; }
@@ -31,7 +32,7 @@ venv=target/py/test-venv
 rm -rf "$venv"
 "$py" -m venv "$venv"
 pip=("$venv/bin/pip" install -q --disable-pip-version-check)
-"${pip[@]}" "$wheel" pytest numpy pandas dask distributed ${PLANTSCAN_PY_EXTRAS:-}
+"${pip[@]}" "$wheel" pytest numpy pandas dask distributed 'pycolmap==4.2.1' ${PLANTSCAN_PY_EXTRAS:-}
 # Import from outside the source tree, so the installed wheel is what loads.
 (cd "$venv" && bin/python -c 'import plantscan, plantscan.dask, plantscan.interop; print("import plantscan", plantscan.__version__, "ok")')
 

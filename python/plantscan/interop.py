@@ -5,17 +5,31 @@ library is imported only when its helper is called.
   :func:`from_open3d`.
 * pymeshlab (``pip install pymeshlab``): :func:`to_meshset`,
   :func:`from_meshset`.
+* pycolmap (``pip install pycolmap``): :func:`to_pycolmap`,
+  :func:`from_pycolmap` — through COLMAP's own binary model files, which
+  both sides read and write exactly (cameras, images, points3D, and the 4.x
+  rigs/frames).
 """
 
 from __future__ import annotations
 
-from typing import Any, Optional
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Dict, Optional, Union
 
 import numpy as np
 
-from . import Cloud
+from . import Cloud, read_colmap
 
-__all__ = ["to_open3d", "from_open3d", "to_meshset", "from_meshset"]
+__all__ = [
+    "to_open3d",
+    "from_open3d",
+    "to_meshset",
+    "from_meshset",
+    "to_pycolmap",
+    "from_pycolmap",
+]
 
 
 def _need(name: str, pip: str):
@@ -84,3 +98,35 @@ def from_meshset(ms: Any) -> Cloud:
         except Exception:
             colors = None
     return Cloud(points=pts, colors=colors, normals=normals)
+
+
+def to_pycolmap(workspace: Union[str, os.PathLike]):
+    """A ``pycolmap.Reconstruction`` of the sparse model plantscan finds in
+    ``workspace`` (a workspace folder or a model folder such as
+    ``sparse/0``; the same discovery as :func:`plantscan.read_colmap`), read
+    by pycolmap from COLMAP's files. Raises ``ValueError`` when there is no
+    COLMAP sparse model (e.g. a VisualSFM ``.nvm``)."""
+    pycolmap = _need("pycolmap", "pycolmap")
+    ws = read_colmap(workspace, cloud=False)
+    model = ws["workspace"].get("sparse_model")
+    if not model:
+        raise ValueError(f"{workspace}: no COLMAP sparse model found (cameras, images, points3D)")
+    return pycolmap.Reconstruction(str(model))
+
+
+def from_pycolmap(reconstruction: Any, path: Optional[Union[str, os.PathLike]] = None) -> Dict[str, Any]:
+    """:func:`plantscan.read_colmap` of a ``pycolmap.Reconstruction``: the
+    model is written in COLMAP's binary format into ``path`` (a new or empty
+    folder; never over an existing model) or, by default, a temporary
+    folder removed afterwards, then read back by plantscan (``cloud`` = the
+    model's points3D)."""
+    if path is None:
+        with tempfile.TemporaryDirectory(prefix="plantscan-pycolmap-") as d:
+            reconstruction.write(d)
+            return read_colmap(d)
+    p = Path(path)
+    if p.exists() and any(p.iterdir()):
+        raise FileExistsError(f"{p}: not empty; from_pycolmap writes only into a new or empty folder")
+    p.mkdir(parents=True, exist_ok=True)
+    reconstruction.write(str(p))
+    return read_colmap(p)
