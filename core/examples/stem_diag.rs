@@ -30,6 +30,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     input.scale_cm_per_unit = Some(1.0 / truth.frame.scale);
     let tr = measure(&input, &TraitsOptions::default())?;
     let st = &truth.stem;
+    {
+        // Stem-organ points near the base (cm): height histogram of the lowest 2 cm.
+        let mut hist = [0usize; 10];
+        let mut rmax = [0.0f64; 10];
+        for (p, &o) in plant.cloud.positions.iter().zip(&organ) {
+            if o != ORGAN_STEM {
+                continue;
+            }
+            let q = truth.frame.point_to_cm(p);
+            if q.z < 2.0 && q.z >= 0.0 {
+                let k = (q.z / 0.2) as usize;
+                hist[k] += 1;
+                rmax[k] = rmax[k].max((q.x * q.x + q.y * q.y).sqrt());
+            }
+        }
+        println!("stem pts per 2 mm from z 0: {hist:?}");
+        println!("max radial per bin: {:?}", rmax.map(|r| (r * 100.0).round() / 100.0));
+    }
     let mb = tr
         .plant
         .stem_base
@@ -43,6 +61,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let stip = m
             .and_then(|m| m.stipule)
             .map(|s| truth.frame.point_to_cm(&Point3::from(s)));
+        let att = m
+            .and_then(|m| m.attachment)
+            .map(|s| truth.frame.point_to_cm(&Point3::from(s)));
+        println!(
+            "  node truth {:6.2} {:6.2} {:6.2} attach meas {}",
+            l.node.x,
+            l.node.y,
+            l.node.z,
+            att.map_or("-".into(), |p| format!("{:6.2} {:6.2} {:6.2}", p.x, p.y, p.z)),
+        );
         println!(
             "leaf {:>2} node {:>2} s {:6.3} meas {:>8} | stipule truth {:6.2} {:6.2} {:6.2} meas {} | pts {} petiole {:.2}",
             l.id,

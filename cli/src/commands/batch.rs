@@ -20,8 +20,7 @@ use rayon::prelude::*;
 use serde_json::{json, Value};
 use sha2::{Digest, Sha256};
 
-use super::measure::{self, Units};
-use super::segment::MethodName;
+use super::measure;
 use crate::Global;
 
 /// Per-input marker file: written last, after every output, so its presence
@@ -65,29 +64,9 @@ pub struct Args {
     /// Redo inputs even when their results are up to date.
     #[arg(long)]
     pub force: bool,
-    /// Centimetres per model unit (lengths then in cm).
-    #[arg(
-        long,
-        value_name = "CM_PER_UNIT",
-        allow_hyphen_values = true,
-        conflicts_with = "units"
-    )]
-    pub scale: Option<f64>,
-    /// Units the clouds are in (lengths then in cm).
-    #[arg(long, value_enum)]
-    pub units: Option<Units>,
-    /// Known up direction X,Y,Z (default: from the ground, else estimated).
-    #[arg(long, value_parser = super::parse_vec3, allow_hyphen_values = true)]
-    pub up: Option<[f64; 3]>,
-    /// Segment the clouds as they are: no ground, pot or outlier removal.
-    #[arg(long)]
-    pub no_clean: bool,
-    /// Segmentation method.
-    #[arg(long, value_enum, default_value = "auto")]
-    pub method: MethodName,
-    /// Write ASCII PLY instead of binary.
-    #[arg(long)]
-    pub ascii: bool,
+    /// Scale, up axis and segmentation (as `measure`).
+    #[command(flatten)]
+    pub opts: measure::MeasureFlags,
 }
 
 /// What an input is; decides how it is measured.
@@ -293,12 +272,12 @@ pub fn content_hash(path: &Path) -> Result<String, Error> {
 fn options_key(a: &Args) -> Value {
     json!({
         "plantscan_version": env!("CARGO_PKG_VERSION"),
-        "method": format!("{:?}", a.method).to_lowercase(),
-        "scale": a.scale,
-        "units": a.units.map(|u| format!("{u:?}").to_lowercase()),
-        "up": a.up,
-        "no_clean": a.no_clean,
-        "ascii": a.ascii,
+        "method": format!("{:?}", a.opts.seg.method).to_lowercase(),
+        "scale": a.opts.scale,
+        "units": a.opts.units.map(|u| format!("{u:?}").to_lowercase()),
+        "up": a.opts.up,
+        "no_clean": a.opts.seg.no_clean,
+        "ascii": a.opts.seg.ascii,
     })
 }
 
@@ -319,14 +298,9 @@ fn measure_one(item: &Item, dir: &Path, a: &Args) -> Result<Value> {
             let ma = measure::Args {
                 cloud: item.path.clone(),
                 out: dir.to_path_buf(),
-                scale: a.scale,
-                units: a.units,
-                up: a.up,
-                no_clean: a.no_clean,
-                method: a.method,
+                opts: a.opts.clone(),
                 meshes: false,
                 no_area: false,
-                ascii: a.ascii,
             };
             let quiet = Global {
                 json: false,
@@ -547,25 +521,14 @@ pub fn growth_csv(items: &[Item], outcomes: &[Outcome], unit: &str) -> Option<St
 /// Runs the command.
 pub fn run(a: Args, g: Global) -> Result<()> {
     let t0 = Instant::now();
-    measure::scale(&measure::Args {
-        cloud: PathBuf::new(),
-        out: PathBuf::new(),
-        scale: a.scale,
-        units: a.units,
-        up: None,
-        no_clean: false,
-        method: a.method,
-        meshes: false,
-        no_area: false,
-        ascii: false,
-    })?;
+    a.opts.cm_per_unit()?;
     if a.jobs == Some(0) {
         return Err(Error::option("jobs", "must be at least 1").into());
     }
     let items = collect_inputs(&a)?;
     std::fs::create_dir_all(&a.out).map_err(|e| Error::io(&a.out, e))?;
     let options = options_key(&a);
-    let unit = if a.scale.is_some() || a.units.is_some() {
+    let unit = if a.opts.scale.is_some() || a.opts.units.is_some() {
         "cm"
     } else {
         "units"

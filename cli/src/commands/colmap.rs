@@ -15,7 +15,7 @@ use plantscan_core::Error;
 use serde_json::json;
 
 use super::measure::{self, Units};
-use super::segment::{self, MethodName};
+use super::segment;
 use crate::exit::CliError;
 use crate::progress::Stage;
 use crate::Global;
@@ -69,15 +69,9 @@ pub struct Args {
     /// Known up direction X,Y,Z (default: from the cameras).
     #[arg(long, value_parser = super::parse_vec3, allow_hyphen_values = true)]
     pub up: Option<[f64; 3]>,
-    /// Segment the cloud as it is: no ground, pot or outlier removal.
-    #[arg(long)]
-    pub no_clean: bool,
-    /// Segmentation method.
-    #[arg(long, value_enum, default_value = "auto")]
-    pub method: MethodName,
-    /// Write ASCII PLY instead of binary.
-    #[arg(long)]
-    pub ascii: bool,
+    /// Cleaning, segmentation method, PLY encoding (as `measure`).
+    #[command(flatten)]
+    pub seg: measure::SegmentFlags,
 }
 
 /// `colmap` subcommands.
@@ -256,19 +250,7 @@ pub fn run(a: Args, g: Global) -> Result<()> {
         log::warn!("{w}");
     }
 
-    let ma = measure::Args {
-        cloud: label.clone(),
-        out: out.clone(),
-        scale: None,
-        units: None,
-        up,
-        no_clean: a.no_clean,
-        method: a.method,
-        meshes: false,
-        no_area: false,
-        ascii: a.ascii,
-    };
-    let opts = segment::options(&measure::segment_args(&ma))?;
+    let opts = segment::options(&measure::segment_args(&label, &out, up, a.seg))?;
     let mut outs: Vec<PathBuf> = measure::output_paths(&out).to_vec();
     outs.push(out.join(COLMAP_JSON));
     for o in &outs {
@@ -278,7 +260,7 @@ pub fn run(a: Args, g: Global) -> Result<()> {
     let (t, _) = measure::measure_and_write(
         &label,
         &out,
-        a.ascii,
+        a.seg.ascii,
         "colmap",
         &opts,
         &s,

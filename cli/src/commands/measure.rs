@@ -59,6 +59,22 @@ pub struct Args {
     /// Output folder (created if missing).
     #[arg(long, short, value_name = "DIR")]
     pub out: PathBuf,
+    /// Scale, up axis and segmentation (shared with `batch`).
+    #[command(flatten)]
+    pub opts: MeasureFlags,
+    /// Also write DIR/leaves.ply: the trimmed Poisson mesh of every leaf
+    /// (per-face int `leaf`).
+    #[arg(long)]
+    pub meshes: bool,
+    /// Skip the leaf-area stage (area stays null).
+    #[arg(long, conflicts_with = "meshes")]
+    pub no_area: bool,
+}
+
+/// The options of `measure` that change its results, shared with `batch`
+/// (which stores them in `batch.json` to know when a result is stale).
+#[derive(Debug, Clone, clap::Args)]
+pub struct MeasureFlags {
     /// Centimetres per model unit (lengths then in cm).
     #[arg(
         long,
@@ -73,6 +89,15 @@ pub struct Args {
     /// Known up direction X,Y,Z (default: from the ground, else estimated).
     #[arg(long, value_parser = super::parse_vec3, allow_hyphen_values = true)]
     pub up: Option<[f64; 3]>,
+    /// Cleaning, segmentation method, PLY encoding (shared with `colmap`).
+    #[command(flatten)]
+    pub seg: SegmentFlags,
+}
+
+/// Cleaning, segmentation method and PLY encoding: the flags `measure`,
+/// `batch` and `colmap` share.
+#[derive(Debug, Clone, Copy, clap::Args)]
+pub struct SegmentFlags {
     /// Segment the cloud as it is: no ground, pot or outlier removal.
     #[arg(long)]
     pub no_clean: bool,
@@ -82,27 +107,22 @@ pub struct Args {
     /// Write ASCII PLY instead of binary.
     #[arg(long)]
     pub ascii: bool,
-    /// Also write DIR/leaves.ply: the trimmed Poisson mesh of every leaf
-    /// (per-face int `leaf`).
-    #[arg(long)]
-    pub meshes: bool,
-    /// Skip the leaf-area stage (area stays null).
-    #[arg(long, conflicts_with = "meshes")]
-    pub no_area: bool,
+}
+
+impl MeasureFlags {
+    /// Centimetres per model unit from `--scale` / `--units` (`None` =
+    /// model units); a non-finite or non-positive scale is an option error.
+    pub fn cm_per_unit(&self) -> Result<Option<f64>, Error> {
+        match (self.scale, self.units) {
+            (Some(_), Some(_)) => Err(Error::option("scale", "give --scale or --units, not both")),
+            (s, None) => report::check_scale(s),
+            (None, u) => Ok(u.map(Units::cm_per_unit)),
+        }
+    }
 }
 
 /// File name of the leaf meshes in the output folder.
 pub const LEAVES_PLY: &str = "leaves.ply";
-
-/// Centimetres per model unit from `--scale` / `--units` (`None` = model
-/// units); a non-finite or non-positive scale is an option error.
-pub fn scale(a: &Args) -> Result<Option<f64>, Error> {
-    match (a.scale, a.units) {
-        (Some(_), Some(_)) => Err(Error::option("scale", "give --scale or --units, not both")),
-        (s, None) => report::check_scale(s),
-        (None, u) => Ok(u.map(Units::cm_per_unit)),
-    }
-}
 
 pub use plantscan_core::report::{fill_leaf_areas, measure_segmented, trait_table, traits_csv};
 
@@ -122,8 +142,8 @@ pub struct Measured {
 /// (what `plantscan measure` does before printing; `plantscan batch` calls
 /// it once per input).
 pub fn measure_into(a: &Args, g: Global) -> Result<Measured> {
-    let scale = scale(a)?;
-    let sa = segment_args(a);
+    let scale = a.opts.cm_per_unit()?;
+    let sa = segment_args(&a.cloud, &a.out, a.opts.up, a.opts.seg);
     let opts = segment::options(&sa)?;
     let mut outs = output_paths(&a.out).to_vec();
     if a.meshes {
@@ -136,7 +156,15 @@ pub fn measure_into(a: &Args, g: Global) -> Result<Measured> {
     let s = segment::read_and_segment(&a.cloud, &opts, g)?;
     let area = (!a.no_area).then_some(a.meshes);
     let (traits, json) = measure_and_write(
-        &a.cloud, &a.out, a.ascii, "measure", &opts, &s, scale, area, g,
+        &a.cloud,
+        &a.out,
+        a.opts.seg.ascii,
+        "measure",
+        &opts,
+        &s,
+        scale,
+        area,
+        g,
     )?;
     Ok(Measured {
         traits,
@@ -155,17 +183,23 @@ pub fn run(a: Args, g: Global) -> Result<()> {
     print_summary(&a.cloud, &a.out, &m.method, m.pipeline_s, &m.traits, g)
 }
 
-/// The `plantscan segment` arguments `measure` runs with.
-pub fn segment_args(a: &Args) -> segment::Args {
+/// The `plantscan segment` arguments `measure` (and `batch`, `colmap`)
+/// run with.
+pub fn segment_args(
+    cloud: &Path,
+    out: &Path,
+    up: Option<[f64; 3]>,
+    f: SegmentFlags,
+) -> segment::Args {
     segment::Args {
-        cloud: a.cloud.clone(),
-        out: a.out.clone(),
-        method: a.method,
+        cloud: cloud.to_path_buf(),
+        out: out.to_path_buf(),
+        method: f.method,
         radius: None,
         min_points: None,
-        up: a.up,
-        no_clean: a.no_clean,
-        ascii: a.ascii,
+        up,
+        no_clean: f.no_clean,
+        ascii: f.ascii,
     }
 }
 
