@@ -46,7 +46,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         println!("stem pts per 2 mm from z 0: {hist:?}");
-        println!("max radial per bin: {:?}", rmax.map(|r| (r * 100.0).round() / 100.0));
+        println!(
+            "max radial per bin: {:?}",
+            rmax.map(|r| (r * 100.0).round() / 100.0)
+        );
     }
     let mb = tr
         .plant
@@ -64,12 +67,31 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let att = m
             .and_then(|m| m.attachment)
             .map(|s| truth.frame.point_to_cm(&Point3::from(s)));
+        let apx = m
+            .and_then(|m| m.apex)
+            .map(|s| truth.frame.point_to_cm(&Point3::from(s)));
+        println!(
+            "  apex truth {:6.2} {:6.2} {:6.2} meas {} | length truth {:.2} meas {:?} curl {:.1}",
+            l.apex.x,
+            l.apex.y,
+            l.apex.z,
+            apx.map_or("-".into(), |p| format!(
+                "{:6.2} {:6.2} {:6.2}",
+                p.x, p.y, p.z
+            )),
+            l.length,
+            m.and_then(|m| m.length),
+            l.curl_deg,
+        );
         println!(
             "  node truth {:6.2} {:6.2} {:6.2} attach meas {}",
             l.node.x,
             l.node.y,
             l.node.z,
-            att.map_or("-".into(), |p| format!("{:6.2} {:6.2} {:6.2}", p.x, p.y, p.z)),
+            att.map_or("-".into(), |p| format!(
+                "{:6.2} {:6.2} {:6.2}",
+                p.x, p.y, p.z
+            )),
         );
         println!(
             "leaf {:>2} node {:>2} s {:6.3} meas {:>8} | stipule truth {:6.2} {:6.2} {:6.2} meas {} | pts {} petiole {:.2}",
