@@ -15,6 +15,7 @@ pub mod geometry;
 pub mod io;
 pub mod mesh;
 pub mod metrics;
+pub mod numeric;
 pub mod pipeline;
 pub mod report;
 pub mod segment;

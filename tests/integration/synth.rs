@@ -123,32 +123,13 @@ fn flat_leaves_have_exact_truth() {
     let l = &p.truth.leaves[0];
     let [u0, pp, q] = l.geometry.profile;
     assert_eq!(u0, 0.0);
-    let beta = (ln_gamma(pp + 1.0) + ln_gamma(q + 1.0) - ln_gamma(pp + q + 2.0)).exp();
+    let beta = (plantscan_core::numeric::ln_gamma(pp + 1.0)
+        + plantscan_core::numeric::ln_gamma(q + 1.0)
+        - plantscan_core::numeric::ln_gamma(pp + q + 2.0))
+    .exp();
     let us = pp / (pp + q);
     let exact = 2.0 * l.geometry.half_width * l.length * beta / (us.powf(pp) * (1.0 - us).powf(q));
     assert!((l.area - exact).abs() < 1e-9 * exact, "{} {exact}", l.area);
-}
-
-/// ln Γ (Lanczos, g = 7).
-fn ln_gamma(x: f64) -> f64 {
-    const C: [f64; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    let x = x - 1.0;
-    let t = x + 7.5;
-    let mut a = C[0];
-    for (i, c) in C.iter().enumerate().skip(1) {
-        a += c / (x + i as f64);
-    }
-    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
 }
 
 #[test]

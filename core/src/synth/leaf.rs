@@ -588,28 +588,6 @@ mod tests {
         }
     }
 
-    /// ln Γ by the Lanczos approximation (g = 7, n = 9), ~1e-15 relative.
-    fn ln_gamma(x: f64) -> f64 {
-        const C: [f64; 9] = [
-            0.999_999_999_999_809_9,
-            676.520_368_121_885_1,
-            -1_259.139_216_722_402_8,
-            771.323_428_777_653_1,
-            -176.615_029_162_140_6,
-            12.507_343_278_686_905,
-            -0.138_571_095_265_720_12,
-            9.984_369_578_019_572e-6,
-            1.505_632_735_149_311_6e-7,
-        ];
-        let x = x - 1.0;
-        let mut a = C[0];
-        let t = x + 7.5;
-        for (i, c) in C.iter().enumerate().skip(1) {
-            a += c / (x + i as f64);
-        }
-        0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
-    }
-
     #[test]
     fn flat_leaf_is_exact() {
         let g = flat(8.0, 1.7);
@@ -620,7 +598,9 @@ mod tests {
         assert!((s.chord_width() - 3.4).abs() < 1e-9);
         // area = ∫ 2w ds = 2 W L B(p+1, q+1) / max
         let [_, p, q] = g.profile;
-        let beta = (ln_gamma(p + 1.0) + ln_gamma(q + 1.0) - ln_gamma(p + q + 2.0)).exp();
+        let beta = (crate::numeric::ln_gamma(p + 1.0) + crate::numeric::ln_gamma(q + 1.0)
+            - crate::numeric::ln_gamma(p + q + 2.0))
+        .exp();
         let us = p / (p + q);
         let fmax = us.powf(p) * (1.0 - us).powf(q);
         let exact = 2.0 * 1.7 * 8.0 * beta / fmax;
