@@ -434,6 +434,15 @@ impl ScaleInfo {
             model_distance: None,
         })
     }
+    /// The scale of a model already in `units` (`mm`, `cm` or `m`).
+    pub fn units(units: &str) -> Result<ScaleInfo> {
+        let cm = plantscan_core::report::cm_per_unit(units)?;
+        Ok(ScaleInfo {
+            cm_per_unit: Some(cm),
+            source: format!("--units {}", units.to_ascii_lowercase()),
+            model_distance: None,
+        })
+    }
 }
 
 /// The scale implied by a known distance in `rec`.

@@ -473,6 +473,7 @@ def measure_colmap(
     method: str = "auto",
     clean: bool = True,
     area: bool = True,
+    units: Optional[str] = None,
 ) -> Dict[str, Any]:
     """Measures a COLMAP / VisualSFM workspace exactly as ``plantscan colmap
     WORKSPACE`` does; returns its ``colmap.json`` document (cloud used, up
@@ -482,8 +483,9 @@ def measure_colmap(
     SfM scale is arbitrary: give ``scale`` (cm per model unit) or
     ``known_distance=(A, B, LENGTH)`` — ends ``"IMAGE_NAME"`` /
     ``"image:NAME"`` (camera centre) / ``"point:ID"`` (3D point), length
-    with units, e.g. ``("img_000.jpg", "img_018.jpg", "42cm")``. ``up``
-    overrides the cameras' up axis.
+    with units, e.g. ``("img_000.jpg", "img_018.jpg", "42cm")`` — or
+    ``units`` (``"mm"``, ``"cm"``, ``"m"``) for a model scaled already
+    (``--units``). ``up`` overrides the cameras' up axis.
     """
     kd = None
     if known_distance is not None:
@@ -493,7 +495,7 @@ def measure_colmap(
                 f"invalid option `known_distance`: expected (A, B, LENGTH), got {known_distance!r}"
             )
     return _native.measure_colmap(
-        str(workspace), scale, kd, _vec3(up, "up"), method, clean, area
+        str(workspace), scale, kd, _vec3(up, "up"), method, clean, area, units
     )
 
 

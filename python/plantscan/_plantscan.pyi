@@ -83,6 +83,7 @@ def measure_colmap(
     method: str = "auto",
     clean: bool = True,
     area: bool = True,
+    units: Optional[str] = None,
 ) -> Dict[str, Any]: ...
 def synth_colmap(
     path: str,

@@ -833,10 +833,11 @@ fn read_colmap<'py>(
 /// Measures a COLMAP / VisualSFM workspace as `plantscan colmap` does and
 /// returns its `colmap.json` document: the densest cloud, the up axis from
 /// the cameras (or `up`), the scale from `scale` (cm per model unit) or
-/// `known_distance` (`(A, B, LENGTH)` as on the command line), leaf areas
-/// unless `area` is false.
+/// `known_distance` (`(A, B, LENGTH)` as on the command line) or `units`
+/// (`"mm"`, `"cm"`, `"m"`: a model scaled already), leaf areas unless
+/// `area` is false.
 #[pyfunction]
-#[pyo3(signature = (workspace, scale = None, known_distance = None, up = None, method = "auto", clean = true, area = true))]
+#[pyo3(signature = (workspace, scale = None, known_distance = None, up = None, method = "auto", clean = true, area = true, units = None))]
 #[allow(clippy::too_many_arguments)]
 fn measure_colmap<'py>(
     py: Python<'py>,
@@ -847,20 +848,28 @@ fn measure_colmap<'py>(
     method: &str,
     clean: bool,
     area: bool,
+    units: Option<&str>,
 ) -> PyResult<Bound<'py, PyAny>> {
     use plantscan_colmap::frame::{self, KnownDistance, ScaleInfo};
     use plantscan_colmap::workspace as ws;
     let err = |e| py_err(e, false);
-    if scale.is_some() && known_distance.is_some() {
+    let given_n = [scale.is_some(), known_distance.is_some(), units.is_some()]
+        .iter()
+        .filter(|&&g| g)
+        .count();
+    if given_n > 1 {
         return Err(OptionError::new_err(
-            "invalid option `scale`: give scale or known_distance, not both",
+            "invalid option `scale`: give one of scale, known_distance, units",
         ));
     }
     let kd = known_distance
         .map(|(a, b, l)| KnownDistance::parse(&a, &b, &l))
         .transpose()
         .map_err(err)?;
-    let given = scale.map(ScaleInfo::given).transpose().map_err(err)?;
+    let given = match units {
+        Some(u) => Some(ScaleInfo::units(u).map_err(err)?),
+        None => scale.map(ScaleInfo::given).transpose().map_err(err)?,
+    };
     let (opened, cloud, scale, uc) = run(py, false, || {
         let o = ws::open_workspace(&workspace)?;
         let scale = match (&kd, &o.model) {

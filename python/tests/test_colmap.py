@@ -84,6 +84,23 @@ def test_measure_colmap_equals_cli(workspace, cli, tmp_path, untimed):
         plantscan.measure_colmap(ws, known_distance=(a, "point:999999999", "1cm"))
     with pytest.raises(plantscan.OptionError, match="scale"):
         plantscan.measure_colmap(ws, scale=-2.0)
+    with pytest.raises(plantscan.OptionError, match="units"):
+        plantscan.measure_colmap(ws, units="inch")
+    with pytest.raises(plantscan.OptionError, match="one of"):
+        plantscan.measure_colmap(ws, scale=1.0, units="mm")
+
+
+def test_measure_colmap_units_equals_cli(workspace, cli, tmp_path, untimed):
+    ws, _ = workspace
+    want = json.loads(
+        cli("--json", "-q", "colmap", ws, "--out", tmp_path, "--units", "mm", "--no-clean").stdout
+    )
+    got = plantscan.measure_colmap(ws, units="mm", clean=False, area=False)
+    assert got["scale"] == want["scale"]
+    assert got["scale"]["cm_per_unit"] == 0.1 and got["scale"]["source"] == "--units mm"
+    assert got["traits"]["units"] == "cm"
+    for k in ("stem_height", "plant_height", "leaf_count"):
+        assert got["traits"]["plant"][k] == want["traits"]["plant"][k], k
 
 
 def test_read_colmap_errors(tmp_path):

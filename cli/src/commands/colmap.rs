@@ -202,11 +202,7 @@ pub fn run(a: Args, g: Global) -> Result<()> {
         .transpose()?;
     let mut scale = match (a.scale, a.units) {
         (Some(s), _) => ScaleInfo::given(s)?,
-        (None, Some(u)) => ScaleInfo {
-            cm_per_unit: Some(u.cm_per_unit()),
-            source: format!("--units {u:?}"),
-            model_distance: None,
-        },
+        (None, Some(u)) => ScaleInfo::units(&format!("{u:?}").to_lowercase())?,
         _ => ScaleInfo::unknown(),
     };
     let opened = workspace::open_workspace(&wsp).map_err(input_err)?;
