@@ -8,6 +8,7 @@
 //! cargo run --release -p plantscan-core --example area_eval -- \
 //!     [--points 100000] [--seeds 1,2] [--species maize,tomato,...]
 //!     [--holes 4] [--noise 0.05] [--curl 1.0] [--verbose]
+//!     [--spn S] [--alpha A] [--trim T] [--cell C]   (option overrides)
 //! ```
 
 use std::time::Instant;
@@ -45,7 +46,20 @@ fn main() {
     let noise: f64 = get("--noise").and_then(|s| s.parse().ok()).unwrap_or(0.05);
     let curl: f64 = get("--curl").and_then(|s| s.parse().ok()).unwrap_or(1.0);
     let verbose = args.iter().any(|a| a == "--verbose");
-    let opts = AreaOptions::default();
+    let mut opts = AreaOptions::default();
+    // Overrides for experiments (defaults = the library's).
+    if let Some(v) = get("--spn").and_then(|s| s.parse().ok()) {
+        opts.poisson.samples_per_node = v;
+    }
+    if let Some(v) = get("--alpha").and_then(|s| s.parse().ok()) {
+        opts.poisson.point_weight = v;
+    }
+    if let Some(v) = get("--trim").and_then(|s| s.parse().ok()) {
+        opts.trim.threshold = v;
+    }
+    if let Some(v) = get("--cell").and_then(|s| s.parse().ok()) {
+        opts.cell_spacing = v;
+    }
     println!(
         "area_eval: {points} points/plant, seeds {seeds:?}, holes {holes}, noise {noise} cm, curl {curl}"
     );
