@@ -73,8 +73,8 @@ def read_leaf_meshes(path):
 
 
 def close(a, b, digits=10):
-    """Equal to `digits` significant digits (the Poisson solver's parallel
-    sums differ in the last bits between rayon pool sizes); NaN equals NaN."""
+    """Equal to `digits` significant digits, for areas summed here (numpy)
+    against plantscan's own sums; NaN equals NaN."""
     if a is None or b is None or math.isnan(a) or math.isnan(b):
         return same(a, b)
     return abs(a - b) <= 10.0 ** (1 - digits) * max(abs(a), abs(b))
@@ -146,8 +146,8 @@ def test_traits_equal_plantscan_measure(ms, plants, species):
     got = [float(v) for v in out["leaf_area"]]
     want = [leaf["area"] for leaf in t["leaves"]]
     assert sum(1 for w in want if w is not None) >= 2, want
-    assert all(close(g, w) for g, w in zip(got, want)), (got, want)
-    assert close(out["plant_leaf_area"], t["plant"]["leaf_area"])
+    assert all(same(g, w) for g, w in zip(got, want)), (got, want)
+    assert same(out["plant_leaf_area"], t["plant"]["leaf_area"])
     # measuring does not change the layer
     np.testing.assert_array_equal(ms.current_mesh().vertex_matrix(), before)
 
@@ -186,8 +186,8 @@ def test_leaf_layers_equal_plantscan_measure_meshes(ms, plants, species):
     assert out["faces"] == sum(f for f, _ in want.values())
     assert [int(i) for i in out["leaf_ids"]] == [leaf["id"] for leaf in t["leaves"]]
     got = [float(a) for a in out["leaf_area"]]
-    assert all(close(g, leaf["area"]) for g, leaf in zip(got, t["leaves"])), (got, t["leaves"])
-    assert close(out["total_leaf_area"], t["plant"]["leaf_area"])
+    assert all(same(g, leaf["area"]) for g, leaf in zip(got, t["leaves"])), (got, t["leaves"])
+    assert same(out["total_leaf_area"], t["plant"]["leaf_area"])
     for k, (lid, (faces, area)) in enumerate(sorted(want.items())):
         ms.set_current_mesh(k + 1)
         m = ms.current_mesh()
@@ -215,7 +215,7 @@ def test_leaf_meshes_of_a_segmented_layer_in_one_layer(ms, plants):
     ids, counts = np.unique(fl, return_counts=True)
     assert {int(i): int(c) for i, c in zip(ids, counts)} == {k: f for k, (f, _) in want.items()}
     assert close(layer_area(ms), sum(a for _, a in want.values()), 9)
-    assert close(out["total_leaf_area"], p["traits"]["plant"]["leaf_area"])
+    assert same(out["total_leaf_area"], p["traits"]["plant"]["leaf_area"])
 
 
 def test_leaf_mesh_parameters_change_the_mesh(ms, plants):

@@ -39,24 +39,18 @@ def cli():
     return run
 
 
-def _sig10(x):
-    return x if x is None else f"{x:.9e}"
-
-
 def _untimed(t):
     t = dict(t)
     t["method"] = {k: v for k, v in t["method"].items() if k != "timings"}
-    # Leaf areas to 10 significant digits: the Poisson solver's parallel
-    # sums differ in the last bits between rayon pool sizes.
-    t["plant"] = dict(t["plant"], leaf_area=_sig10(t["plant"].get("leaf_area")))
-    t["leaves"] = [dict(l, area=_sig10(l.get("area"))) for l in t["leaves"]]
     return t
 
 
 @pytest.fixture(scope="session")
 def untimed():
     """traits.json without wall times (the only field that differs run to
-    run) and with leaf areas to 10 significant digits."""
+    run). Leaf areas compare exactly: the Poisson solver's parallel sums
+    have fixed chunks added in order, so any thread count gives the same
+    bits."""
     return _untimed
 
 

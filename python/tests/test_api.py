@@ -195,10 +195,6 @@ def test_keyboard_interrupt_propagates_and_module_still_works():
     assert got["units"] == "model units"
 
 
-def _sig10(x):
-    return x if x is None else f"{x:.9e}"
-
-
 def test_leaf_meshes_equal_cli_meshes(plant_files, cli, tmp_path):
     f = plant_files["tomato"]
     cli("-q", "measure", f, "--out", tmp_path, "--meshes")
@@ -213,7 +209,7 @@ def test_leaf_meshes_equal_cli_meshes(plant_files, cli, tmp_path):
     base = 0
     for lm in leaves:
         assert lm["vertices"].dtype == np.float64 and lm["faces"].dtype == np.uint32
-        assert _sig10(lm["area"]) == _sig10(by_id[lm["id"]]["area"])
+        assert lm["area"] == by_id[lm["id"]]["area"]
         # leaves.ply concatenates the leaf meshes in id order, with a per-face leaf id.
         sel = ply.face_properties["leaf"] == lm["id"]
         np.testing.assert_array_equal(ply.faces[sel] - base, lm["faces"])
