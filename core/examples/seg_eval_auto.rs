@@ -162,16 +162,77 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     }
                 }
                 if verbose {
-                    let mut cont: BTreeMap<i64, BTreeMap<i64, usize>> = BTreeMap::new();
+                    // Where the loss is: ARI with the organ errors fixed
+                    // (stem points called leaf back to stem, leaf points
+                    // called stem to their truth leaf's majority label),
+                    // and with the leaf instances fixed (leaf points called
+                    // leaf get their true leaf).
+                    let mut major: BTreeMap<i64, BTreeMap<i64, usize>> = BTreeMap::new();
                     for (t, p) in truth.iter().zip(&pred) {
-                        *cont.entry(*t).or_default().entry(*p).or_insert(0) += 1;
+                        if *t > 0 && *p > 0 {
+                            *major.entry(*t).or_default().entry(*p).or_insert(0) += 1;
+                        }
                     }
-                    for (t, ps) in &cont {
-                        let tot: usize = ps.values().sum();
+                    let maj = |t: i64| {
+                        major
+                            .get(&t)
+                            .and_then(|m| m.iter().max_by_key(|(_, &c)| c).map(|(p, _)| *p))
+                            .unwrap_or(1_000_000 + t)
+                    };
+                    let fix_organ: Vec<i64> = truth
+                        .iter()
+                        .zip(&pred)
+                        .map(|(&t, &p)| match (t > 0, p > 0) {
+                            (false, _) => 0,
+                            (true, true) => p,
+                            (true, false) => maj(t),
+                        })
+                        .collect();
+                    let fix_inst: Vec<i64> = truth
+                        .iter()
+                        .zip(&pred)
+                        .map(|(&t, &p)| if t > 0 && p > 0 { t } else { p })
+                        .collect();
+                    println!(
+                        "   ARI organ-fixed {:.4} instance-fixed {:.4}",
+                        adjusted_rand_index(&truth, &fix_organ),
+                        adjusted_rand_index(&truth, &fix_inst)
+                    );
+                    // Per (truth, predicted) cell: count and the range of
+                    // heights (5th–95th percentile, % of the plant's height).
+                    let up = plant.truth.frame.up;
+                    let hs: Vec<f64> = (0..cloud.len())
+                        .filter(|&i| t_organ[i] == 1 || t_organ[i] == 2)
+                        .map(|i| cloud.positions[i].coords.dot(&up))
+                        .collect();
+                    let (h0, h1) = hs
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                            (a.min(x), b.max(x))
+                        });
+                    let mut cont: BTreeMap<i64, BTreeMap<i64, Vec<f64>>> = BTreeMap::new();
+                    for ((t, p), h) in truth.iter().zip(&pred).zip(&hs) {
+                        cont.entry(*t)
+                            .or_default()
+                            .entry(*p)
+                            .or_default()
+                            .push(100.0 * (h - h0) / (h1 - h0).max(1e-12));
+                    }
+                    for (t, ps) in &mut cont {
+                        let tot: usize = ps.values().map(Vec::len).sum();
                         let parts: Vec<String> = ps
-                            .iter()
-                            .filter(|(_, &c)| c * 50 >= tot)
-                            .map(|(p, c)| format!("{p}:{:.0}%", 100.0 * *c as f64 / tot as f64))
+                            .iter_mut()
+                            .filter(|(_, c)| c.len() * 50 >= tot)
+                            .map(|(p, c)| {
+                                c.sort_by(f64::total_cmp);
+                                let q = |f: f64| c[((c.len() - 1) as f64 * f) as usize];
+                                format!(
+                                    "{p}:{:.0}%[h{:.0}-{:.0}]",
+                                    100.0 * c.len() as f64 / tot as f64,
+                                    q(0.05),
+                                    q(0.95)
+                                )
+                            })
                             .collect();
                         println!("   truth {t:>3} ({tot:>6}) -> {}", parts.join(" "));
                     }

@@ -60,9 +60,11 @@ fn check_consistency(s: &Segmentation, n: usize) {
 #[test]
 fn accuracy_per_species_with_known_up() {
     let cases = [
-        (Species::Tomato, 0.8, 0.94, 0.97),
-        (Species::Chilli, 0.8, 0.93, 0.97),
-        (Species::Cauliflower, 0.3, 0.92, 0.95),
+        // Measured 0.978 / 0.985, 0.988 / 0.996 and 0.977 / 0.976 since the
+        // petiole ends where the blade outgrows it (not at a whole bin).
+        (Species::Tomato, 0.8, 0.96, 0.975),
+        (Species::Chilli, 0.8, 0.97, 0.985),
+        (Species::Cauliflower, 0.3, 0.95, 0.965),
         // Maize: 0.839 / 0.971 before the upright-base retry, 0.804 / 0.921
         // with it (which gains 0.77 -> 0.86 on maize with ground, cleaned).
         (Species::Maize, 0.3, 0.78, 0.9),

@@ -421,6 +421,37 @@ impl Slice {
     }
 }
 
+/// Geodesic distance where a leaf branch's petiole ends, from its slices
+/// (`bins`, `widths`, in order from the stem): `None` when the first slice
+/// is wider than `thr` (no petiole). The leading slices up to `thr` are the
+/// petiole's candidates; their lower third gives the petiole width `w_p`
+/// (a tube: constant width). The blade starts narrow and widens, so the
+/// slice width stays near `w_p` until the blade outgrows the tube: the end
+/// is where the line through the first two slices wider than 1.5 `w_p`
+/// comes down to `w_p` (the first of them among the last three candidates
+/// or later), kept between two bins before the first of them
+/// and the end of the last candidate. Without such a rise the candidates'
+/// end is used (a whole bin per slice).
+fn petiole_end_at(bins: &[u32], widths: &[f64], thr: f64, delta: f64) -> Option<f64> {
+    let n = widths.iter().take_while(|&&w| w <= thr).count();
+    if n == 0 {
+        return None;
+    }
+    let coarse = (bins[n - 1] + 1) as f64 * delta;
+    let mut lead: Vec<f64> = widths[..n].to_vec();
+    lead.sort_by(f64::total_cmp);
+    let wp = lead[n / 3];
+    let Some(j) = (n.saturating_sub(3)..widths.len().saturating_sub(1))
+        .find(|&j| widths[j] > 1.5 * wp && widths[j + 1] > widths[j] && bins[j + 1] == bins[j] + 1)
+    else {
+        return Some(coarse);
+    };
+    let slope = widths[j + 1] - widths[j];
+    let hinge = (bins[j] as f64 + 0.5 - (widths[j] - wp) / slope) * delta;
+    let lo = bins[j].saturating_sub(2) as f64 * delta;
+    Some(hinge.clamp(lo.min(coarse), coarse))
+}
+
 /// [`segment`] on bare positions.
 pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segmentation> {
     opts.validate()?;
@@ -903,21 +934,17 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
     }
     let top_id = next_id;
     let n_leaves = (next_id - 1) as usize + usize::from(top_leaf_bin.is_some());
-    // Petiole: the leading thin slices of each leaf's first branch.
-    let mut petiole_end: HashMap<u32, u32> = HashMap::new();
+    // Petiole: the leading thin slices of each leaf's first branch, ended
+    // where the blade's width rises past the petiole's (see
+    // [`petiole_end_at`]).
+    let mut petiole_end: HashMap<u32, f64> = HashMap::new();
     for &r in &leaf_roots {
         let ls = slices_of(r);
         let widths: Vec<f64> = ls.iter().map(|s| s.width(delta)).collect();
         let wmax = widths.iter().copied().fold(0.0, f64::max);
         let thr = (0.8 * stem_d).min(0.35 * wmax);
-        let mut end = None;
-        for (j, &w) in widths.iter().enumerate() {
-            if w > thr {
-                break;
-            }
-            end = Some(ls[j].bin);
-        }
-        if let Some(e) = end {
+        let bins: Vec<u32> = ls.iter().map(|s| s.bin).collect();
+        if let Some(e) = petiole_end_at(&bins, &widths, thr, delta) {
             petiole_end.insert(r, e);
         }
     }
@@ -940,7 +967,7 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
             }
         } else if let Some(&(ri, id)) = leaf_of_branch.get(&r) {
             let root_b = leaf_roots[ri as usize];
-            if r == root_b && petiole_end.get(&r).is_some_and(|&e| bin_of(i) <= e) {
+            if r == root_b && petiole_end.get(&r).is_some_and(|&e| g[i] < e) {
                 w_organ[i] = ORGAN_STEM;
             } else {
                 w_organ[i] = ORGAN_LEAF;
@@ -1160,4 +1187,32 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         timings,
         notes,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::petiole_end_at;
+
+    #[test]
+    fn petiole_ends_where_the_blade_outgrows_the_tube() {
+        // Bins 10..=21: a tube of width 0.25, then the blade widening by
+        // 0.16 per bin from bin 19 (0.44); the line through bins 19 and 20
+        // meets 0.25 at 19.5 - 0.19 / 0.16 = 18.3125 bins.
+        let widths = [
+            0.25, 0.26, 0.24, 0.25, 0.25, 0.26, 0.24, 0.25, 0.29, 0.44, 0.60, 0.76,
+        ];
+        let bins: Vec<u32> = (10..22).collect();
+        let e = petiole_end_at(&bins, &widths, 0.5, 2.0).unwrap();
+        assert!((e - 2.0 * 18.3125).abs() < 1e-9, "{e}");
+        // Only whole bins without a rise: the end of the last narrow slice.
+        let flat = [0.25; 6];
+        let e = petiole_end_at(&bins[..6], &flat, 0.5, 2.0).unwrap();
+        assert_eq!(e, 2.0 * 16.0);
+        // A blade from the first slice: no petiole.
+        assert_eq!(petiole_end_at(&bins[..3], &[0.8, 0.9, 1.0], 0.5, 2.0), None);
+        // The hinge never moves more than two bins before the rise.
+        let slow = [0.25, 0.25, 0.25, 0.26, 0.40, 0.41];
+        let e = petiole_end_at(&bins[..6], &slow, 0.5, 1.0).unwrap();
+        assert!((e - 12.0).abs() < 1e-9, "{e}");
+    }
 }
