@@ -669,6 +669,7 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
     }
     let mut chain: Vec<u32> = Vec::new();
     let mut cut: Option<(u32, u32)> = None; // (branch, first leaf bin)
+    let mut pending: Option<(u32, u32)> = None; // a cut unless a child continues
     let mut cur = tree.rep[0];
     loop {
         chain.push(cur);
@@ -679,6 +680,18 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
             if b0 {
                 let persist = (j..(j + 3).min(ss.len())).all(|t| bad_slice(&hist, &ss[t]));
                 if persist && (j + 3 <= ss.len() || tree.children[cur as usize].is_empty()) {
+                    // Slices widened up to a junction (leaf bases fused to
+                    // the stem just below where they part, over at most
+                    // `apex_max` stem diameters) are no cut when a child
+                    // continues the stem past the junction.
+                    let run = (ss[ss.len() - 1].bin - ss[j].bin + 1) as f64 * delta;
+                    let to_junction = !tree.children[cur as usize].is_empty()
+                        && run <= opts.apex_max * stem_d
+                        && (j..ss.len()).all(|t| bad_slice(&hist, &ss[t]));
+                    if to_junction {
+                        pending = Some((cur, ss[j].bin));
+                        break;
+                    }
                     cut = Some((cur, ss[j].bin));
                     break;
                 }
@@ -755,8 +768,25 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
             .filter_map(|&k| score(k).map(|s| (s, k)))
             .max_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
         match best {
-            Some((_, k)) => cur = k,
-            None => break,
+            // After slices widened up to the junction, the stem must
+            // resume: the child carries at least two more leaves and its
+            // first slices are stem-like again.
+            Some((_, k))
+                if pending.is_some()
+                    && (sig_tips[k as usize] < 2
+                        || slices_of(k).iter().take(3).any(|sl| bad_slice(&hist, sl))) =>
+            {
+                cut = pending.take();
+                break;
+            }
+            Some((_, k)) => {
+                pending = None;
+                cur = k;
+            }
+            None => {
+                cut = pending.take();
+                break;
+            }
         }
     }
     let in_chain: std::collections::HashSet<u32> = chain.iter().copied().collect();
@@ -1188,7 +1218,6 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         notes,
     })
 }
-
 #[cfg(test)]
 mod tests {
     use super::petiole_end_at;
