@@ -174,12 +174,16 @@ struct Base {
 
 /// The lowest point (within 2 % of the height range) nearest the lateral
 /// centre of the lowest 10 %, grown over the connected slab 2 spacings
-/// thick; `None` when the points have no extent along `up`.
+/// thick; when that slab is no stem end (ring), the lowest point of the
+/// upright surface, and then (only with `up_given`) the lowest point under
+/// the lateral centre of all points; `None` when the points have no extent
+/// along `up`.
 fn find_base(
     wp: &[Point3<f64>],
     g: &graph::Graph,
     up: &Vector3<f64>,
     spacing: f64,
+    up_given: bool,
 ) -> Option<Base> {
     let m = wp.len();
     let h: Vec<f64> = wp.iter().map(|p| p.coords.dot(up)).collect();
@@ -236,23 +240,49 @@ fn find_base(
             let kb = (h[b] - hmin) + (lat(&wp[b]) - low_c).norm();
             ka.total_cmp(&kb)
         });
-    let Some(r2) = alt.filter(|&r| r != root) else {
-        return Some(first);
+    let slab_at = |r: usize| -> Base {
+        let top = h[r] + 2.0 * spacing;
+        let (d, _) = graph::dijkstra(g, &[r as u32], Some(&|v| h[v] <= top));
+        let sources: Vec<u32> = (0..m as u32)
+            .filter(|&i| d[i as usize].is_finite())
+            .collect();
+        let (ring, radius) = ring_score(wp, &sources, up);
+        Base {
+            sources,
+            ring,
+            radius,
+        }
     };
-    let slab2 = h[r2] + 2.0 * spacing;
-    let (d2, _) = graph::dijkstra(g, &[r2 as u32], Some(&|v| h[v] <= slab2));
-    let sources2: Vec<u32> = (0..m as u32)
-        .filter(|&i| d2[i as usize].is_finite())
-        .collect();
-    let (ring2, radius2) = ring_score(wp, &sources2, up);
-    if ring2 >= RING_MIN && ring2 > first.ring {
-        Some(Base {
-            sources: sources2,
-            ring: ring2,
-            radius: radius2,
-        })
-    } else {
-        Some(first)
+    if let Some(r2) = alt.filter(|&r| r != root) {
+        let second = slab_at(r2);
+        if second.ring >= RING_MIN && second.ring > first.ring {
+            return Some(second);
+        }
+    }
+    // Neither is a stem end (a rosette whose short stem hides under leaves
+    // drooping below its foot): with the up axis given, the lowest point
+    // under the plant's lateral centre — the centre of all points, not of
+    // the low ones, which the drooping leaves pull aside. (Along an
+    // estimated axis that centre means little: lettuce with the up
+    // estimated lost 0.53 → 0.45 with it.)
+    let all_c = wp.iter().fold(Vector3::zeros(), |a, p| a + lat(p)) / m as f64;
+    let central = (0..m)
+        .filter(|&i| h[i] <= hmin + 0.15 * ext)
+        .min_by(|&a, &b| {
+            let ka = (h[a] - hmin) + (lat(&wp[a]) - all_c).norm();
+            let kb = (h[b] - hmin) + (lat(&wp[b]) - all_c).norm();
+            ka.total_cmp(&kb)
+        });
+    match central.filter(|&r| up_given && r != root) {
+        Some(r3) => {
+            let third = slab_at(r3);
+            Some(if third.ring >= first.ring {
+                third
+            } else {
+                first
+            })
+        }
+        None => Some(first),
     }
 }
 
@@ -322,7 +352,7 @@ fn choose_up(
     e: &crate::clean::UpEstimate,
     notes: &mut Vec<String>,
 ) -> Option<(Vector3<f64>, Base)> {
-    let first = find_base(wp, g, &e.up, spacing)?;
+    let first = find_base(wp, g, &e.up, spacing, false)?;
     if first.ring >= RING_MIN {
         notes.push(format!(
             "up axis estimated from the shape (confidence {:.2}); its base is a stem end (ring {:.2})",
@@ -342,7 +372,7 @@ fn choose_up(
             if d.dot(&e.up) > 30f64.to_radians().cos() {
                 continue;
             }
-            let Some(b) = find_base(wp, g, &d, spacing) else {
+            let Some(b) = find_base(wp, g, &d, spacing, false) else {
                 continue;
             };
             if b.ring > best.as_ref().map_or(RING_MIN, |x| x.0) {
@@ -357,7 +387,7 @@ fn choose_up(
             // the base to that of the points 3–6 radii away.
             let mut up = d;
             for _ in 0..2 {
-                let b0 = find_base(wp, g, &up, spacing)?;
+                let b0 = find_base(wp, g, &up, spacing, false)?;
                 let r = b0.radius.max(spacing);
                 let (dist, _) = graph::dijkstra(g, &b0.sources, None);
                 let (mut c1, mut n1, mut c2, mut n2) =
@@ -380,7 +410,7 @@ fn choose_up(
                 }
                 up = ax.normalize();
             }
-            let base = find_base(wp, g, &up, spacing)?;
+            let base = find_base(wp, g, &up, spacing, false)?;
             notes.push(format!(
                 "shape-based up axis rejected (its base is no stem end, ring {:.2}); \
                  up from the axis whose base is (ring {ring:.2}), refined along the stem",
@@ -510,7 +540,7 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         Some(u) => {
             notes.push("up axis given".into());
             let up = u.normalize();
-            let base = find_base(&wp, &g_graph, &up, spacing).ok_or_else(|| {
+            let base = find_base(&wp, &g_graph, &up, spacing, true).ok_or_else(|| {
                 Error::InvalidInput(
                     "auto segmentation: the cloud has no extent along the up axis".into(),
                 )
