@@ -174,12 +174,16 @@ struct Base {
 
 /// The lowest point (within 2 % of the height range) nearest the lateral
 /// centre of the lowest 10 %, grown over the connected slab 2 spacings
-/// thick; `None` when the points have no extent along `up`.
+/// thick; when that slab is no stem end (ring), the lowest point of the
+/// upright surface, and then (only with `up_given`) the lowest point under
+/// the lateral centre of all points; `None` when the points have no extent
+/// along `up`.
 fn find_base(
     wp: &[Point3<f64>],
     g: &graph::Graph,
     up: &Vector3<f64>,
     spacing: f64,
+    up_given: bool,
 ) -> Option<Base> {
     let m = wp.len();
     let h: Vec<f64> = wp.iter().map(|p| p.coords.dot(up)).collect();
@@ -236,23 +240,49 @@ fn find_base(
             let kb = (h[b] - hmin) + (lat(&wp[b]) - low_c).norm();
             ka.total_cmp(&kb)
         });
-    let Some(r2) = alt.filter(|&r| r != root) else {
-        return Some(first);
+    let slab_at = |r: usize| -> Base {
+        let top = h[r] + 2.0 * spacing;
+        let (d, _) = graph::dijkstra(g, &[r as u32], Some(&|v| h[v] <= top));
+        let sources: Vec<u32> = (0..m as u32)
+            .filter(|&i| d[i as usize].is_finite())
+            .collect();
+        let (ring, radius) = ring_score(wp, &sources, up);
+        Base {
+            sources,
+            ring,
+            radius,
+        }
     };
-    let slab2 = h[r2] + 2.0 * spacing;
-    let (d2, _) = graph::dijkstra(g, &[r2 as u32], Some(&|v| h[v] <= slab2));
-    let sources2: Vec<u32> = (0..m as u32)
-        .filter(|&i| d2[i as usize].is_finite())
-        .collect();
-    let (ring2, radius2) = ring_score(wp, &sources2, up);
-    if ring2 >= RING_MIN && ring2 > first.ring {
-        Some(Base {
-            sources: sources2,
-            ring: ring2,
-            radius: radius2,
-        })
-    } else {
-        Some(first)
+    if let Some(r2) = alt.filter(|&r| r != root) {
+        let second = slab_at(r2);
+        if second.ring >= RING_MIN && second.ring > first.ring {
+            return Some(second);
+        }
+    }
+    // Neither is a stem end (a rosette whose short stem hides under leaves
+    // drooping below its foot): with the up axis given, the lowest point
+    // under the plant's lateral centre — the centre of all points, not of
+    // the low ones, which the drooping leaves pull aside. (Along an
+    // estimated axis that centre means little: lettuce with the up
+    // estimated lost 0.53 → 0.45 with it.)
+    let all_c = wp.iter().fold(Vector3::zeros(), |a, p| a + lat(p)) / m as f64;
+    let central = (0..m)
+        .filter(|&i| h[i] <= hmin + 0.15 * ext)
+        .min_by(|&a, &b| {
+            let ka = (h[a] - hmin) + (lat(&wp[a]) - all_c).norm();
+            let kb = (h[b] - hmin) + (lat(&wp[b]) - all_c).norm();
+            ka.total_cmp(&kb)
+        });
+    match central.filter(|&r| up_given && r != root) {
+        Some(r3) => {
+            let third = slab_at(r3);
+            Some(if third.ring >= first.ring {
+                third
+            } else {
+                first
+            })
+        }
+        None => Some(first),
     }
 }
 
@@ -322,7 +352,7 @@ fn choose_up(
     e: &crate::clean::UpEstimate,
     notes: &mut Vec<String>,
 ) -> Option<(Vector3<f64>, Base)> {
-    let first = find_base(wp, g, &e.up, spacing)?;
+    let first = find_base(wp, g, &e.up, spacing, false)?;
     if first.ring >= RING_MIN {
         notes.push(format!(
             "up axis estimated from the shape (confidence {:.2}); its base is a stem end (ring {:.2})",
@@ -342,7 +372,7 @@ fn choose_up(
             if d.dot(&e.up) > 30f64.to_radians().cos() {
                 continue;
             }
-            let Some(b) = find_base(wp, g, &d, spacing) else {
+            let Some(b) = find_base(wp, g, &d, spacing, false) else {
                 continue;
             };
             if b.ring > best.as_ref().map_or(RING_MIN, |x| x.0) {
@@ -357,7 +387,7 @@ fn choose_up(
             // the base to that of the points 3–6 radii away.
             let mut up = d;
             for _ in 0..2 {
-                let b0 = find_base(wp, g, &up, spacing)?;
+                let b0 = find_base(wp, g, &up, spacing, false)?;
                 let r = b0.radius.max(spacing);
                 let (dist, _) = graph::dijkstra(g, &b0.sources, None);
                 let (mut c1, mut n1, mut c2, mut n2) =
@@ -380,7 +410,7 @@ fn choose_up(
                 }
                 up = ax.normalize();
             }
-            let base = find_base(wp, g, &up, spacing)?;
+            let base = find_base(wp, g, &up, spacing, false)?;
             notes.push(format!(
                 "shape-based up axis rejected (its base is no stem end, ring {:.2}); \
                  up from the axis whose base is (ring {ring:.2}), refined along the stem",
@@ -419,6 +449,37 @@ impl Slice {
         let var = self.sumsq / c - m.norm_squared() - delta * delta / 12.0;
         2.0 * var.max(0.0).sqrt()
     }
+}
+
+/// Geodesic distance where a leaf branch's petiole ends, from its slices
+/// (`bins`, `widths`, in order from the stem): `None` when the first slice
+/// is wider than `thr` (no petiole). The leading slices up to `thr` are the
+/// petiole's candidates; their lower third gives the petiole width `w_p`
+/// (a tube: constant width). The blade starts narrow and widens, so the
+/// slice width stays near `w_p` until the blade outgrows the tube: the end
+/// is where the line through the first two slices wider than 1.5 `w_p`
+/// comes down to `w_p` (the first of them among the last three candidates
+/// or later), kept between two bins before the first of them
+/// and the end of the last candidate. Without such a rise the candidates'
+/// end is used (a whole bin per slice).
+fn petiole_end_at(bins: &[u32], widths: &[f64], thr: f64, delta: f64) -> Option<f64> {
+    let n = widths.iter().take_while(|&&w| w <= thr).count();
+    if n == 0 {
+        return None;
+    }
+    let coarse = (bins[n - 1] + 1) as f64 * delta;
+    let mut lead: Vec<f64> = widths[..n].to_vec();
+    lead.sort_by(f64::total_cmp);
+    let wp = lead[n / 3];
+    let Some(j) = (n.saturating_sub(3)..widths.len().saturating_sub(1))
+        .find(|&j| widths[j] > 1.5 * wp && widths[j + 1] > widths[j] && bins[j + 1] == bins[j] + 1)
+    else {
+        return Some(coarse);
+    };
+    let slope = widths[j + 1] - widths[j];
+    let hinge = (bins[j] as f64 + 0.5 - (widths[j] - wp) / slope) * delta;
+    let lo = bins[j].saturating_sub(2) as f64 * delta;
+    Some(hinge.clamp(lo.min(coarse), coarse))
 }
 
 /// [`segment`] on bare positions.
@@ -479,7 +540,7 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         Some(u) => {
             notes.push("up axis given".into());
             let up = u.normalize();
-            let base = find_base(&wp, &g_graph, &up, spacing).ok_or_else(|| {
+            let base = find_base(&wp, &g_graph, &up, spacing, true).ok_or_else(|| {
                 Error::InvalidInput(
                     "auto segmentation: the cloud has no extent along the up axis".into(),
                 )
@@ -638,6 +699,7 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
     }
     let mut chain: Vec<u32> = Vec::new();
     let mut cut: Option<(u32, u32)> = None; // (branch, first leaf bin)
+    let mut pending: Option<(u32, u32)> = None; // a cut unless a child continues
     let mut cur = tree.rep[0];
     loop {
         chain.push(cur);
@@ -648,6 +710,18 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
             if b0 {
                 let persist = (j..(j + 3).min(ss.len())).all(|t| bad_slice(&hist, &ss[t]));
                 if persist && (j + 3 <= ss.len() || tree.children[cur as usize].is_empty()) {
+                    // Slices widened up to a junction (leaf bases fused to
+                    // the stem just below where they part, over at most
+                    // `apex_max` stem diameters) are no cut when a child
+                    // continues the stem past the junction.
+                    let run = (ss[ss.len() - 1].bin - ss[j].bin + 1) as f64 * delta;
+                    let to_junction = !tree.children[cur as usize].is_empty()
+                        && run <= opts.apex_max * stem_d
+                        && (j..ss.len()).all(|t| bad_slice(&hist, &ss[t]));
+                    if to_junction {
+                        pending = Some((cur, ss[j].bin));
+                        break;
+                    }
                     cut = Some((cur, ss[j].bin));
                     break;
                 }
@@ -724,8 +798,25 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
             .filter_map(|&k| score(k).map(|s| (s, k)))
             .max_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
         match best {
-            Some((_, k)) => cur = k,
-            None => break,
+            // After slices widened up to the junction, the stem must
+            // resume: the child carries at least two more leaves and its
+            // first slices are stem-like again.
+            Some((_, k))
+                if pending.is_some()
+                    && (sig_tips[k as usize] < 2
+                        || slices_of(k).iter().take(3).any(|sl| bad_slice(&hist, sl))) =>
+            {
+                cut = pending.take();
+                break;
+            }
+            Some((_, k)) => {
+                pending = None;
+                cur = k;
+            }
+            None => {
+                cut = pending.take();
+                break;
+            }
         }
     }
     let in_chain: std::collections::HashSet<u32> = chain.iter().copied().collect();
@@ -903,21 +994,17 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
     }
     let top_id = next_id;
     let n_leaves = (next_id - 1) as usize + usize::from(top_leaf_bin.is_some());
-    // Petiole: the leading thin slices of each leaf's first branch.
-    let mut petiole_end: HashMap<u32, u32> = HashMap::new();
+    // Petiole: the leading thin slices of each leaf's first branch, ended
+    // where the blade's width rises past the petiole's (see
+    // [`petiole_end_at`]).
+    let mut petiole_end: HashMap<u32, f64> = HashMap::new();
     for &r in &leaf_roots {
         let ls = slices_of(r);
         let widths: Vec<f64> = ls.iter().map(|s| s.width(delta)).collect();
         let wmax = widths.iter().copied().fold(0.0, f64::max);
         let thr = (0.8 * stem_d).min(0.35 * wmax);
-        let mut end = None;
-        for (j, &w) in widths.iter().enumerate() {
-            if w > thr {
-                break;
-            }
-            end = Some(ls[j].bin);
-        }
-        if let Some(e) = end {
+        let bins: Vec<u32> = ls.iter().map(|s| s.bin).collect();
+        if let Some(e) = petiole_end_at(&bins, &widths, thr, delta) {
             petiole_end.insert(r, e);
         }
     }
@@ -940,7 +1027,7 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
             }
         } else if let Some(&(ri, id)) = leaf_of_branch.get(&r) {
             let root_b = leaf_roots[ri as usize];
-            if r == root_b && petiole_end.get(&r).is_some_and(|&e| bin_of(i) <= e) {
+            if r == root_b && petiole_end.get(&r).is_some_and(|&e| g[i] < e) {
                 w_organ[i] = ORGAN_STEM;
             } else {
                 w_organ[i] = ORGAN_LEAF;
@@ -1160,4 +1247,31 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         timings,
         notes,
     })
+}
+#[cfg(test)]
+mod tests {
+    use super::petiole_end_at;
+
+    #[test]
+    fn petiole_ends_where_the_blade_outgrows_the_tube() {
+        // Bins 10..=21: a tube of width 0.25, then the blade widening by
+        // 0.16 per bin from bin 19 (0.44); the line through bins 19 and 20
+        // meets 0.25 at 19.5 - 0.19 / 0.16 = 18.3125 bins.
+        let widths = [
+            0.25, 0.26, 0.24, 0.25, 0.25, 0.26, 0.24, 0.25, 0.29, 0.44, 0.60, 0.76,
+        ];
+        let bins: Vec<u32> = (10..22).collect();
+        let e = petiole_end_at(&bins, &widths, 0.5, 2.0).unwrap();
+        assert!((e - 2.0 * 18.3125).abs() < 1e-9, "{e}");
+        // Only whole bins without a rise: the end of the last narrow slice.
+        let flat = [0.25; 6];
+        let e = petiole_end_at(&bins[..6], &flat, 0.5, 2.0).unwrap();
+        assert_eq!(e, 2.0 * 16.0);
+        // A blade from the first slice: no petiole.
+        assert_eq!(petiole_end_at(&bins[..3], &[0.8, 0.9, 1.0], 0.5, 2.0), None);
+        // The hinge never moves more than two bins before the rise.
+        let slow = [0.25, 0.25, 0.25, 0.26, 0.40, 0.41];
+        let e = petiole_end_at(&bins[..6], &slow, 0.5, 1.0).unwrap();
+        assert!((e - 12.0).abs() < 1e-9, "{e}");
+    }
 }
