@@ -444,6 +444,11 @@ fn stereo_fusion_of_the_true_maps_then_plantscan_colmap_meets_the_trait_targets(
         "geometric",
         "--output_path",
         s(&fused),
+        // One thread: fusion order (and so the fused cloud) is then the
+        // same on every run; with a pool the cloud varies by ~2 % of its
+        // points between runs.
+        "--StereoFusion.num_threads",
+        "1",
     ]));
     let fusion_s = t0.elapsed().as_secs_f64();
     // fused.ply + fused.ply.vis, consistent with each other and the model.
