@@ -688,6 +688,10 @@ fn colmap_sfm_on_a_rendered_capture_registers_the_true_cameras() {
                 s(&images),
                 "--output_path",
                 s(&sparse),
+                // One thread: the mapper's result then does not depend on
+                // scheduling (with a pool one run put a camera 1.3 % off).
+                "--Mapper.num_threads",
+                "1",
             ],
         ),
     ];
