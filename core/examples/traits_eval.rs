@@ -89,7 +89,7 @@ fn score(
         acc.tp += (holed && l.partial) as usize;
         if verbose {
             println!(
-                "    leaf {:>2}->{:>2} n {:>6} L {:>7.3}/{:>7.3} ({:+5.1}% th {:+5.1}%) W {:>6.3}/{:>6.3} ({:+5.1}% th {:+5.1}%) chord {:+5.1}% curl {:>5.1}/{:>5.1} holes {} partial {} cov {:.2}",
+                "    leaf {:>2}->{:>2} n {:>6} L {:>7.3}/{:>7.3} ({:+5.1}% th {:+5.1}%) W {:>6.3}/{:>6.3} ({:+5.1}% th {:+5.1}%) chord {:+5.1}% curl {:>5.1}/{:>5.1} holes {} partial {} cov {:.2} dS {:.2} dA {:.2}",
                 l.id,
                 tid,
                 l.points,
@@ -107,6 +107,12 @@ fn score(
                 t.holes,
                 l.partial,
                 l.coverage.unwrap_or(f64::NAN),
+                l.stipule.map_or(f64::NAN, |p| {
+                    (nalgebra::Point3::from(p) - t.stipule_model).norm() / truth.frame.scale
+                }),
+                l.apex.map_or(f64::NAN, |p| {
+                    (nalgebra::Point3::from(p) - t.apex_model).norm() / truth.frame.scale
+                }),
             );
         }
     }
