@@ -132,6 +132,17 @@ pub fn check_scale(scale: Option<f64>) -> Result<Option<f64>> {
     }
 }
 
+/// The scale of a measurement from a scale (cm per model unit) or a unit
+/// name, as every front end takes them: at most one of the two; `None`
+/// when neither is given (traits stay in model units).
+pub fn resolve_scale(scale: Option<f64>, units: Option<&str>) -> Result<Option<f64>> {
+    match (scale, units) {
+        (Some(_), Some(_)) => Err(Error::option("scale", "give a scale or units, not both")),
+        (s, None) => check_scale(s),
+        (None, Some(u)) => cm_per_unit(u).map(Some),
+    }
+}
+
 /// Measures the traits of a segmented cloud: the finite stem and leaf
 /// points of `cloud` with their labels from `r` (leaf ids unchanged), the
 /// pipeline's up axis (`+z` if it has none), its leaf hints and the
@@ -466,6 +477,23 @@ pub fn traits_csv(t: &PlantTraits) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn scale_from_a_number_or_units_never_both() {
+        assert_eq!(resolve_scale(None, None).unwrap(), None);
+        assert_eq!(resolve_scale(Some(0.37), None).unwrap(), Some(0.37));
+        assert_eq!(resolve_scale(None, Some("mm")).unwrap(), Some(0.1));
+        assert_eq!(resolve_scale(None, Some("m")).unwrap(), Some(100.0));
+        for (s, u) in [
+            (Some(1.0), Some("cm")),
+            (Some(f64::NAN), None),
+            (Some(0.0), None),
+            (None, Some("inch")),
+        ] {
+            let e = resolve_scale(s, u).unwrap_err();
+            assert!(matches!(e, Error::InvalidOption { .. }), "{e}");
+        }
+    }
 
     #[test]
     fn options_named_as_spelled() {

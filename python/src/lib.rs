@@ -405,15 +405,7 @@ fn segment<'py>(
 }
 
 fn scale_of(scale: Option<f64>, units: Option<&str>) -> PyResult<Option<f64>> {
-    match (scale, units) {
-        (Some(_), Some(_)) => Err(OptionError::new_err(
-            "invalid option `scale`: give scale or units, not both",
-        )),
-        (s, None) => report::check_scale(s).map_err(|e| py_err(e, false)),
-        (None, Some(u)) => report::cm_per_unit(u)
-            .map(Some)
-            .map_err(|e| py_err(e, false)),
-    }
+    report::resolve_scale(scale, units).map_err(|e| py_err(e, false))
 }
 
 /// Segments and measures a cloud held in `cloud`, checking Ctrl-C between

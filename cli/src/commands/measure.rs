@@ -31,12 +31,12 @@ pub enum Units {
 }
 
 impl Units {
-    /// Centimetres per model unit.
-    pub fn cm_per_unit(self) -> f64 {
+    /// The unit's name as `report::cm_per_unit` takes it.
+    pub fn name(self) -> &'static str {
         match self {
-            Units::Mm => 0.1,
-            Units::Cm => 1.0,
-            Units::M => 100.0,
+            Units::Mm => "mm",
+            Units::Cm => "cm",
+            Units::M => "m",
         }
     }
 }
@@ -113,11 +113,7 @@ impl MeasureFlags {
     /// Centimetres per model unit from `--scale` / `--units` (`None` =
     /// model units); a non-finite or non-positive scale is an option error.
     pub fn cm_per_unit(&self) -> Result<Option<f64>, Error> {
-        match (self.scale, self.units) {
-            (Some(_), Some(_)) => Err(Error::option("scale", "give --scale or --units, not both")),
-            (s, None) => report::check_scale(s),
-            (None, u) => Ok(u.map(Units::cm_per_unit)),
-        }
+        report::resolve_scale(self.scale, self.units.map(Units::name))
     }
 }
 
