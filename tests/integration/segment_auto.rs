@@ -94,6 +94,33 @@ fn accuracy_per_species_with_known_up() {
     }
 }
 
+/// A maize top leaf that continues the stem's direction is a strip, not a
+/// tube: the stem walk stops where the cross-section stops being ring-like
+/// (this plant: organ accuracy 0.940 before, 57 % of the top leaf's lower
+/// part walked as stem; 0.984 with the strip rule).
+#[test]
+fn maize_top_leaf_is_not_walked_as_stem() {
+    let mut o = SynthOptions::preset(Species::Maize, 0.3).with_seed(2);
+    o.target_points = Some(150_000);
+    o.ground = false;
+    o.holes = 6;
+    let p = synth::generate(&o).unwrap();
+    let opts = AutoOptions {
+        up: Some(p.truth.frame.up),
+        ..Default::default()
+    };
+    let s = segment(&p.cloud, &opts).unwrap();
+    check_consistency(&s, p.cloud.len());
+    let (ari, organ) = score(&p, &s);
+    eprintln!(
+        "maize 0.3 seed 2: ARI {ari:.3} organ {organ:.3} leaves {} / {}",
+        s.leaf_count(),
+        p.truth.leaf_count
+    );
+    assert!(organ >= 0.97, "organ accuracy {organ:.3}");
+    assert!(ari >= 0.95, "ARI {ari:.3}");
+}
+
 /// The same plant in other frames (rotated + translated + scaled, y-up,
 /// ×0.01, ×100), up axis estimated: the same segmentation quality.
 #[test]

@@ -341,6 +341,18 @@ fn ring_score(wp: &[Point3<f64>], sel: &[u32], up: &Vector3<f64>) -> (f64, f64) 
 /// Smallest ring score of a base accepted as a stem cut end.
 const RING_MIN: f64 = 0.35;
 
+/// A stem-walk slice whose cross-section isotropy (`λ₂/λ₁` across the
+/// running direction) is below this is a strip (a leaf), not a tube: maize
+/// stem slices measured ≥ 0.2 even with leaf bases fused to them, the top
+/// leaf continuing the stem ≤ 0.1.
+const STRIP_ISO: f64 = 0.15;
+
+/// The strip rule applies only after a tube: the median isotropy of the
+/// stem-like slices walked so far is at least this (with a wrong up axis
+/// the walk may start on a leaf; lettuce with the up estimated lost 0.53 →
+/// 0.45 with 0.3).
+const TUBE_ISO: f64 = 0.45;
+
 /// The up axis when none is given: the shape estimate `e` if its base is a
 /// cut stem end; otherwise the first of the signed principal and coordinate
 /// axes (best shape score first) whose base is, refined along the stem's
@@ -435,11 +447,34 @@ struct Slice {
     count: u32,
     sum: Vector3<f64>,
     sumsq: f64,
+    /// Sum of outer products of positions (only for the alive branches'
+    /// slices; zero elsewhere).
+    outer: nalgebra::Matrix3<f64>,
 }
 
 impl Slice {
     fn centroid(&self) -> Vector3<f64> {
         self.sum / self.count.max(1) as f64
+    }
+
+    /// Isotropy `λ₂/λ₁` of the slice's points across `dir` (1 for a ring,
+    /// 0 for a segment); 1 when unknown.
+    fn isotropy(&self, dir: &Vector3<f64>) -> f64 {
+        if self.count < 3 || self.outer == nalgebra::Matrix3::zeros() {
+            return 1.0;
+        }
+        let n = self.count as f64;
+        let m = self.sum / n;
+        let cov = self.outer / n - m * m.transpose();
+        let p = nalgebra::Matrix3::identity() - dir * dir.transpose();
+        let c = p * cov * p;
+        let mut e: Vec<f64> = c.symmetric_eigenvalues().iter().copied().collect();
+        e.sort_by(|a, b| b.total_cmp(a));
+        if e[0] > 0.0 {
+            (e[1] / e[0]).clamp(0.0, 1.0)
+        } else {
+            1.0
+        }
     }
 
     /// Width across the branch: 2 × RMS radius, slab thickness removed.
@@ -598,6 +633,7 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
                     count: nd.count,
                     sum: nd.sum,
                     sumsq: nd.sumsq,
+                    outer: nalgebra::Matrix3::zeros(),
                 }
                 .width(delta)
             })
@@ -636,6 +672,7 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
                 count: 0,
                 sum: Vector3::zeros(),
                 sumsq: 0.0,
+                outer: nalgebra::Matrix3::zeros(),
             });
             e.count += nd.count;
             e.sum += nd.sum;
@@ -647,6 +684,23 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         for v in slices.values_mut() {
             v.sort_by_key(|s| s.bin);
         }
+        let mut outer: HashMap<(u32, u32), nalgebra::Matrix3<f64>> = HashMap::new();
+        for i in 0..m {
+            let sg = sk.seg_of[i];
+            if sg != NONE && g[i].is_finite() {
+                let c = wp[i].coords;
+                *outer
+                    .entry((tree.rep[sg as usize], (g[i] / delta) as u32))
+                    .or_insert_with(nalgebra::Matrix3::zeros) += c * c.transpose();
+            }
+        }
+        for (r, v) in slices.iter_mut() {
+            for sl in v.iter_mut() {
+                if let Some(o) = outer.get(&(*r, sl.bin)) {
+                    sl.outer = *o;
+                }
+            }
+        }
     }
     let empty: Vec<Slice> = Vec::new();
     let slices_of = |s: u32| slices.get(&s).unwrap_or(&empty);
@@ -656,8 +710,8 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
     // running stem direction); at splits follow the child that continues
     // the stem best.
     let cos_max = 50f64.to_radians().cos();
-    let mut hist: Vec<(Vector3<f64>, f64)> = Vec::new();
-    let running = |hist: &[(Vector3<f64>, f64)]| -> (Vector3<f64>, f64) {
+    let mut hist: Vec<(Vector3<f64>, f64, f64)> = Vec::new();
+    let running = |hist: &[(Vector3<f64>, f64, f64)]| -> (Vector3<f64>, f64) {
         let k = hist.len();
         let mut w: Vec<f64> = hist[k.saturating_sub(6)..].iter().map(|h| h.1).collect();
         w.sort_by(f64::total_cmp);
@@ -674,7 +728,7 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         };
         (dir, rw)
     };
-    let bad_slice = |hist: &[(Vector3<f64>, f64)], s: &Slice| -> bool {
+    let bad_slice = |hist: &[(Vector3<f64>, f64, f64)], s: &Slice| -> bool {
         if hist.len() < 4 {
             return false;
         }
@@ -682,7 +736,18 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         let k = hist.len();
         let step = s.centroid() - hist[k.saturating_sub(3)].0;
         let turn = step.norm() > 0.0 && step.normalize().dot(&dir) < cos_max;
-        s.width(delta) > 2.5 * rw || turn
+        // A strip (a leaf continuing the stem's direction) rather than a
+        // tube: the cross-section across the running direction is a
+        // segment, not a ring ([`STRIP_ISO`]); only after a tube, i.e.
+        // when the stem-like slices so far are mostly ring-like
+        // ([`TUBE_ISO`]: a wrong up axis may start the walk on a leaf).
+        let strip =
+            s.count >= 12 && s.width(delta) >= 3.0 * spacing && s.isotropy(&dir) < STRIP_ISO && {
+                let mut iso: Vec<f64> = hist.iter().map(|h| h.2).collect();
+                iso.sort_by(f64::total_cmp);
+                iso[iso.len() / 2] >= TUBE_ISO
+            };
+        s.width(delta) > 2.5 * rw || turn || strip
     };
     // Significant tips per branch subtree (long tip branches only).
     let cos_gate = 75f64.to_radians().cos();
@@ -730,7 +795,8 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
                 // for the running width and direction.
                 let w = ss[j].width(delta);
                 if hist.len() < 4 || w <= 1.4 * running(&hist).1 {
-                    hist.push((ss[j].centroid(), w));
+                    let iso = ss[j].isotropy(&running(&hist).0);
+                    hist.push((ss[j].centroid(), w, iso));
                 }
             }
             j += 1;
@@ -761,6 +827,7 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
                             count: 0,
                             sum: Vector3::zeros(),
                             sumsq: 0.0,
+                            outer: nalgebra::Matrix3::zeros(),
                         });
                         e.count += sl.count;
                         e.sum += sl.sum;
@@ -832,6 +899,16 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
             }
         }
     }
+    // The stem ends a little past its highest node (the apex); a chain
+    // tip running on for several stem diameters is the top leaf
+    // continuing the stem's direction.
+    let apex_bin = if tree.children[last as usize].is_empty() && chain.len() > 1 {
+        let g0 = tree.g_start[last as usize];
+        let len = tree.sub_end[last as usize] - g0;
+        (len > opts.apex_max * stem_d && len >= l_min).then(|| ((g0 + 0.5 * stem_d) / delta) as u32)
+    } else {
+        None
+    };
     let mut top_leaf_bin: Option<u32> = None;
     if let Some((c, b)) = cut {
         let ls = slices_of(c);
@@ -840,17 +917,27 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
             .map_or(0.0, |s| (s.bin.saturating_sub(b) + 1) as f64 * delta);
         let sub_len = tree.sub_end[c as usize] - b as f64 * delta;
         if len.max(sub_len) >= l_min {
-            top_leaf_bin = Some(b);
+            // A cut in the chain's tip past the apex, after slices mostly
+            // wider than the stem (a bundle of young leaves fused around
+            // the apex, which keeps a tube-like cross-section for a while:
+            // lettuce), is moved back to the apex.
+            top_leaf_bin = Some(match apex_bin {
+                Some(a) if c == last && a < b => {
+                    let wide = ls
+                        .iter()
+                        .filter(|s| (a..b).contains(&s.bin) && s.width(delta) > 1.4 * stem_d)
+                        .count();
+                    if 2 * wide >= (b - a) as usize {
+                        a
+                    } else {
+                        b
+                    }
+                }
+                _ => b,
+            });
         }
-    } else if tree.children[last as usize].is_empty() && chain.len() > 1 {
-        // The stem ends a little past its highest node (the apex); a chain
-        // tip running on for several stem diameters is the top leaf
-        // continuing the stem's direction.
-        let g0 = tree.g_start[last as usize];
-        let len = tree.sub_end[last as usize] - g0;
-        if len > opts.apex_max * stem_d && len >= l_min {
-            top_leaf_bin = Some(((g0 + 0.5 * stem_d) / delta) as u32);
-        }
+    } else {
+        top_leaf_bin = apex_bin;
     }
     leaf_roots.sort_by(|&a, &b| {
         tree.g_start[a as usize]
@@ -1250,7 +1337,50 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
 }
 #[cfg(test)]
 mod tests {
-    use super::petiole_end_at;
+    use super::{petiole_end_at, Slice};
+    use nalgebra::{Matrix3, Vector3};
+
+    fn slice_of(points: &[Vector3<f64>]) -> Slice {
+        Slice {
+            bin: 0,
+            count: points.len() as u32,
+            sum: points.iter().sum(),
+            sumsq: points.iter().map(|p| p.norm_squared()).sum(),
+            outer: points.iter().map(|p| p * p.transpose()).sum(),
+        }
+    }
+
+    #[test]
+    fn isotropy_tells_a_tube_from_a_strip() {
+        // A ring of radius 2 around the axis (1, 1, 1) through (5, -3, 7),
+        // tilted: isotropic across its own axis, not across z.
+        let axis = Vector3::new(1.0, 1.0, 1.0).normalize();
+        let a = axis.cross(&Vector3::x()).normalize();
+        let b = axis.cross(&a);
+        let c = Vector3::new(5.0, -3.0, 7.0);
+        let ring: Vec<Vector3<f64>> = (0..40)
+            .map(|k| {
+                let t = k as f64 * std::f64::consts::TAU / 40.0;
+                c + 2.0 * (a * t.cos() + b * t.sin()) + axis * (0.01 * k as f64)
+            })
+            .collect();
+        let s = slice_of(&ring);
+        assert!(s.isotropy(&axis) > 0.95, "{}", s.isotropy(&axis));
+        assert!(
+            s.isotropy(&Vector3::z()) < 0.9,
+            "{}",
+            s.isotropy(&Vector3::z())
+        );
+        // A strip across the axis (a flat leaf cut across): a segment.
+        let strip: Vec<Vector3<f64>> = (0..40)
+            .map(|k| c + a * (k as f64 * 0.1) + b * (0.02 * (k % 3) as f64))
+            .collect();
+        assert!(slice_of(&strip).isotropy(&axis) < 0.01);
+        // Unknown (no outer products): 1.
+        let mut u = slice_of(&strip);
+        u.outer = Matrix3::zeros();
+        assert_eq!(u.isotropy(&axis), 1.0);
+    }
 
     #[test]
     fn petiole_ends_where_the_blade_outgrows_the_tube() {
