@@ -71,7 +71,12 @@ fn main() {
         ("cylinder", vec![]),
         ("cap", vec![]),
         ("sphere(untrimmed)", vec![]),
+        ("rect", vec![]),
+        ("rect-tilted", vec![]),
+        ("cylinder-tilted", vec![]),
     ];
+    let verbose = args.iter().any(|a| a == "--verbose");
+    let extra = args.iter().any(|a| a == "--controls");
     for &seed in &seeds {
         // Disc r = 5, tilted.
         let mut g = Rng(seed);
@@ -96,51 +101,69 @@ fn main() {
             })
             .collect();
         rows[1].1.push(area(&pts) / (r * span * h) - 1.0);
-        {
-            // Where the cylinder's extra area lies.
-            let mut o = opts.clone();
-            o.keep_meshes = true;
-            let la = leaf_area(1, &pts, Point3::origin(), Vector3::z(), &o).unwrap();
-            let m = la.mesh.unwrap();
-            let vp = &m.vertices.positions;
-            let (mut inner, mut rsum, mut asum) = (0.0, 0.0, 0.0);
-            let (mut zlo, mut zhi, mut tlo, mut thi) = (0.0, 0.0, 0.0, 0.0);
-            for f in &m.faces {
-                let (a, b, c) = (vp[f[0] as usize], vp[f[1] as usize], vp[f[2] as usize]);
-                let ar = 0.5 * (b - a).cross(&(c - a)).norm();
-                let cen = (a.coords + b.coords + c.coords) / 3.0;
-                let rr = (cen.x * cen.x + cen.y * cen.y).sqrt();
-                let t = cen.y.atan2(cen.x);
-                rsum += rr * ar;
-                asum += ar;
-                let (ti, zi) = (
-                    t > 0.1 * span && t < 0.9 * span,
-                    cen.z > 0.1 * h && cen.z < 0.9 * h,
-                );
-                if ti && zi {
-                    inner += ar;
-                } else if !zi && cen.z < 0.5 * h {
-                    zlo += ar;
-                } else if !zi {
-                    zhi += ar;
-                } else if t < 0.5 * span {
-                    tlo += ar;
+        if verbose {
+            strips(
+                &opts,
+                &pts,
+                |q| (r * q.y.atan2(q.x), q.z),
+                r * span,
+                h,
+                "cylinder",
+            );
+        }
+        // Controls: the same patch unrolled flat (axis-aligned and tilted),
+        // and the cylinder tilted against the grid.
+        for (k, name) in [(4usize, "rect"), (5, "rect-tilted"), (6, "cylinder-tilted")] {
+            if !extra {
+                break;
+            }
+            let rot = if k == 4 {
+                nalgebra::Rotation3::identity()
+            } else {
+                nalgebra::Rotation3::from_euler_angles(0.4, -0.3, 0.2)
+            };
+            let mut g = Rng(seed + 1);
+            let pts: Vec<Point3<f64>> = (0..n)
+                .map(|_| {
+                    let (t, z) = (span * g.next(), h * g.next());
+                    let rr = r + noise * g.gauss();
+                    let p = if k == 6 {
+                        Vector3::new(rr * t.cos(), rr * t.sin(), z)
+                    } else {
+                        Vector3::new(3.0 + rr - r, r * t, z)
+                    };
+                    Point3::from(rot * p)
+                })
+                .collect();
+            rows[k].1.push(area(&pts) / (r * span * h) - 1.0);
+            if verbose {
+                let inv = rot.inverse();
+                if k == 6 {
+                    strips(
+                        &opts,
+                        &pts,
+                        |q| {
+                            let q = inv * q;
+                            (r * q.y.atan2(q.x), q.z)
+                        },
+                        r * span,
+                        h,
+                        name,
+                    );
                 } else {
-                    thi += ar;
+                    strips(
+                        &opts,
+                        &pts,
+                        |q| {
+                            let q = inv * q;
+                            (q.y, q.z)
+                        },
+                        r * span,
+                        h,
+                        name,
+                    );
                 }
             }
-            // Truth of each strip: z strips r·span·0.1h, t strips r·0.1span·0.8h.
-            let (zt, tt) = (r * span * 0.1 * h, r * 0.1 * span * 0.8 * h);
-            println!(
-                "  cylinder seed {seed}: area-weighted mean radius {:.4} (true {r}); interior {:+.2} %; \
-                 excess area at the arc edges (z = 0, h) {:+.3} {:+.3}, at the straight edges {:+.3} {:+.3}",
-                rsum / asum,
-                100.0 * (inner / (r * 0.8 * span * 0.8 * h) - 1.0),
-                zlo - zt,
-                zhi - zt,
-                tlo - tt,
-                thi - tt
-            );
         }
         // Sphere cap.
         let (r, theta) = (4.0, PI / 3.0);
@@ -180,6 +203,9 @@ fn main() {
         rows[3].1.push(pm.mesh.area() / (4.0 * PI * r * r) - 1.0);
     }
     for (name, v) in rows {
+        if v.is_empty() {
+            continue;
+        }
         let s: Vec<String> = v.iter().map(|x| format!("{:+.2}", 100.0 * x)).collect();
         println!(
             "{name:<18} mean {:+.2} %  [{}]",
@@ -187,4 +213,62 @@ fn main() {
             s.join(" ")
         );
     }
+}
+
+/// Where a patch's extra trimmed area lies: `uv` maps a point to the
+/// patch's own coordinates (`[0, uw] × [0, vh]` is the true patch).
+/// Prints the interior error and, per edge, the excess area of the 10 %
+/// strip and the mesh area outside the patch by distance beyond its edge
+/// (in units of the median spacing).
+fn strips(
+    opts: &AreaOptions,
+    pts: &[Point3<f64>],
+    uv: impl Fn(&Point3<f64>) -> (f64, f64),
+    uw: f64,
+    vh: f64,
+    name: &str,
+) {
+    let mut o = opts.clone();
+    o.keep_meshes = true;
+    let la = leaf_area(1, pts, Point3::origin(), Vector3::z(), &o).unwrap();
+    let m = la.mesh.unwrap();
+    let vp = &m.vertices.positions;
+    let spacing = (uw * vh / pts.len() as f64).sqrt();
+    let (mut inner, mut e) = (0.0, [0.0f64; 4]);
+    let mut beyond = [0.0f64; 8];
+    for f in &m.faces {
+        let (a, b, c) = (vp[f[0] as usize], vp[f[1] as usize], vp[f[2] as usize]);
+        let ar = 0.5 * (b - a).cross(&(c - a)).norm();
+        let cen = Point3::from((a.coords + b.coords + c.coords) / 3.0);
+        let (u, v) = uv(&cen);
+        let out = (-u).max(u - uw).max(-v).max(v - vh);
+        if out > 0.0 {
+            let k = ((out / spacing / 0.5) as usize).min(7);
+            beyond[k] += ar;
+        }
+        let (ui, vi) = (u > 0.1 * uw && u < 0.9 * uw, v > 0.1 * vh && v < 0.9 * vh);
+        if ui && vi {
+            inner += ar;
+        } else if !vi && v < 0.5 * vh {
+            e[0] += ar;
+        } else if !vi {
+            e[1] += ar;
+        } else if u < 0.5 * uw {
+            e[2] += ar;
+        } else {
+            e[3] += ar;
+        }
+    }
+    let (vt, ut) = (uw * 0.1 * vh, 0.1 * uw * 0.8 * vh);
+    let b: Vec<String> = beyond.iter().map(|x| format!("{x:.3}")).collect();
+    println!(
+        "  {name}: interior {:+.2} %; excess at v = 0, v = h {:+.3} {:+.3}, at u = 0, u = w {:+.3} {:+.3}; \
+         outside by 0.5 spacings ({spacing:.4}): [{}]",
+        100.0 * (inner / (0.64 * uw * vh) - 1.0),
+        e[0] - vt,
+        e[1] - vt,
+        e[2] - ut,
+        e[3] - ut,
+        b.join(" ")
+    );
 }

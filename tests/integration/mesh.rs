@@ -70,26 +70,44 @@ fn flat_disc_area_within_1_5_percent() {
     assert!(!la.disagree);
 }
 
-#[test]
-fn cylinder_patch_area_within_2_5_percent() {
-    // Target is 1.5 %; measured +2.0 % at the default trim threshold 0.5
-    // (0.6 gives +0.2 % here but −2 % on the sphere cap): the trimmed edge
-    // sits about one spacing outside the straight edges. Open issue.
+fn cylinder_patch(rot: nalgebra::Rotation3<f64>, seed: u64) -> Vec<Point3<f64>> {
     let (r, span, h) = (3.0, 2.0 * PI / 3.0, 6.0);
-    let truth = r * span * h;
-    let mut g = Rng(2);
-    let pts: Vec<Point3<f64>> = (0..8000)
+    let mut g = Rng(seed);
+    (0..8000)
         .map(|_| {
             let (t, z) = (span * g.next(), h * g.next());
             let rr = r + 0.01 * g.gauss();
-            Point3::new(rr * t.cos(), rr * t.sin(), z)
+            Point3::from(rot * Vector3::new(rr * t.cos(), rr * t.sin(), z))
         })
-        .collect();
-    let la = area_of(&pts);
-    let a = la.area.expect("area");
+        .collect()
+}
+
+#[test]
+fn cylinder_patch_area_within_1_5_percent_aligned_or_tilted() {
+    // With the grid-sampled density the axis-aligned patch (edges in grid
+    // planes) was +1.85 % and the tilted one +0.3 %: the trim contour of a
+    // splat-and-interpolate kernel depends on where an edge falls in the
+    // cells. The radial kernel density is placement-invariant.
+    let (r, span, h) = (3.0, 2.0 * PI / 3.0, 6.0);
+    let truth = r * span * h;
+    let mut got = Vec::new();
+    for rot in [
+        nalgebra::Rotation3::identity(),
+        nalgebra::Rotation3::from_euler_angles(0.4, -0.3, 0.2),
+    ] {
+        let la = area_of(&cylinder_patch(rot, 2));
+        let a = la.area.expect("area");
+        assert!(
+            rel(a, truth) < 0.015,
+            "cylinder patch {a} vs {truth}: {la:?}"
+        );
+        got.push(a);
+    }
     assert!(
-        rel(a, truth) < 0.025,
-        "cylinder patch {a} vs {truth}: {la:?}"
+        rel(got[0], got[1]) < 0.006,
+        "aligned {} vs tilted {}: the trimmed area depends on the placement in the grid",
+        got[0],
+        got[1]
     );
 }
 

@@ -34,11 +34,17 @@
 //!   agree and the mesh is watertight and edge-manifold wherever it does not
 //!   leave the box; faces are oriented with `χ` increasing outward (the
 //!   side the normals point to).
-//! * **Density.** Per vertex, the sample count splatted at the depth whose
-//!   cells are about twice the sample spacing, interpolated at the vertex
-//!   and divided by its median at the samples (≈ 1 on well-sampled surface,
-//!   → 0 on the closure far from the samples) — the input of
-//!   [`super::trim`].
+//! * **Density.** Per vertex, the samples around it weighted by a radial
+//!   biweight kernel `(1 − r²/a²)²` (`a` ≈ 1.63 cells of the depth whose
+//!   cells are about twice the sample spacing), divided by its median at
+//!   the samples (≈ 1 on well-sampled surface, → 0 on the closure far from
+//!   the samples) — the input of [`super::trim`]. The kernel is radial
+//!   rather than the grid's splat-and-interpolate hat product, so the
+//!   density does not depend on where the surface falls in the cells: a
+//!   trilinear splat read back by trilinear interpolation puts the
+//!   half-density contour of a straight edge up to 0.07 cells off the
+//!   edge, by the edge's phase in the cells (an axis-aligned cylinder patch
+//!   was +1.9 %, the same patch tilted +0.3 %).
 
 // Index loops over fixed-size stencils read clearer than zipped iterators.
 #![allow(clippy::needless_range_loop)]
@@ -1143,25 +1149,20 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
             })
             .collect()
     };
-    drop(bins_by_level);
-    let dens_at = |p: &[f64; 3]| -> f64 {
-        let l = &levels[dl];
-        let (c, t) = cell_of(p, l.res);
-        let w = trilinear(t);
-        let mut v = 0.0;
-        for (e, we) in w.iter().enumerate() {
-            let j = l.get(
-                (c[0] as usize + bit(e, 0)) as i64,
-                (c[1] as usize + bit(e, 1)) as i64,
-                (c[2] as usize + bit(e, 2)) as i64,
-            );
-            if j != NONE {
-                v += we * dens_grid[j as usize];
-            }
-        }
-        v
-    };
-    let mut ds: Vec<f64> = samples.par_iter().map(|s| dens_at(&s.p)).collect();
+    // The density itself: a radial biweight kernel of radius
+    // `DENSITY_RADIUS` cells of level `dl` (the spread of the grid's
+    // splat-and-interpolate kernel, but shift- and rotation-invariant, so
+    // its half-value contour at a straight edge of a sampled sheet is the
+    // edge for any placement of the sheet in the grid). Normalised by its
+    // median at (at most ~20 000, evenly strided) samples.
+    let radius = DENSITY_RADIUS / levels[dl].res as f64;
+    let kd = |p: &[f64; 3]| kernel_density(&levels[dl], &bins_by_level[dl], &samples, radius, p);
+    let stride = samples.len().div_ceil(20_000).max(1);
+    let mut ds: Vec<f64> = samples
+        .par_iter()
+        .step_by(stride)
+        .map(|s| kd(&s.p))
+        .collect();
     ds.sort_unstable_by(f64::total_cmp);
     let dens_median = ds[ds.len() / 2].max(f64::MIN_POSITIVE);
     timings.insert("iso_density".into(), t.elapsed().as_secs_f64());
@@ -1181,9 +1182,11 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
             if dens_grid[i] <= 0.0 {
                 continue;
             }
-            // Support of the node's hat: [n − 1, n + 1] cells of level dl.
+            // Cells within two of the node's hat support (cells n − 1 and
+            // n of level dl): every point within `DENSITY_RADIUS` cells of
+            // a sample lies in them.
             let range = |k: usize| -> (u32, u32) {
-                let (a, b) = (n[k] as i64 - 1, n[k] as i64 + 1);
+                let (a, b) = (n[k] as i64 - 2, n[k] as i64 + 1);
                 let (a, b) = if l.d >= levels[start_li].d {
                     let sh = l.d - levels[start_li].d;
                     (a.max(0) >> sh, b >> sh)
@@ -1227,7 +1230,8 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
         .iter()
         .map(|v| std::array::from_fn(|k| v.1[k] / res))
         .collect();
-    let density: Vec<f64> = unit.par_iter().map(|p| dens_at(p) / dens_median).collect();
+    let density: Vec<f64> = unit.par_iter().map(|p| kd(p) / dens_median).collect();
+    drop(bins_by_level);
     let positions: Vec<Point3<f64>> = unit
         .iter()
         .map(|p| {
@@ -1263,6 +1267,51 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
             timings,
         },
     })
+}
+
+/// Radius of the density kernel in cells of the density level: the
+/// biweight `(1 − r²/a²)²` with `a = √(8/3)` cells has, on a plane, the
+/// per-axis variance `h²/3` of the trilinear splat followed by trilinear
+/// interpolation.
+const DENSITY_RADIUS: f64 = 1.632_993_161_855_452;
+
+/// Sample count around `p` weighted by the biweight kernel of radius `a`
+/// (unit coordinates), from the samples binned at level `l`. Cells and
+/// their samples are visited in a fixed order: the same bits for any
+/// thread count.
+fn kernel_density(
+    l: &Level,
+    bins: &(Vec<u32>, Vec<u32>),
+    samples: &[Sample],
+    a: f64,
+    p: &[f64; 3],
+) -> f64 {
+    let (start, order) = bins;
+    let res = l.res as f64;
+    let a2 = a * a;
+    let lo: [i64; 3] = std::array::from_fn(|k| ((p[k] - a) * res).floor() as i64);
+    let hi: [i64; 3] = std::array::from_fn(|k| ((p[k] + a) * res).floor() as i64);
+    let mut acc = 0.0;
+    for z in lo[2]..=hi[2] {
+        for y in lo[1]..=hi[1] {
+            for x in lo[0]..=hi[0] {
+                let cn = l.get(x, y, z);
+                if cn == NONE {
+                    continue;
+                }
+                let cn = cn as usize;
+                for &si in &order[start[cn] as usize..start[cn + 1] as usize] {
+                    let q = &samples[si as usize].p;
+                    let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
+                    if d2 < a2 {
+                        let t = 1.0 - d2 / a2;
+                        acc += t * t;
+                    }
+                }
+            }
+        }
+    }
+    acc
 }
 
 type Verts = Vec<(u64, [f64; 3])>;
