@@ -89,6 +89,7 @@ fn main() {
             let po = PoissonOptions {
                 samples_per_node: num("--spn", 1.5),
                 point_weight: num("--alpha", 4.0),
+                fine_coherence: num("--coh", PoissonOptions::default().fine_coherence),
                 ..Default::default()
             };
             let extent = (hi - lo).max();

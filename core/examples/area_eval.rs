@@ -54,6 +54,9 @@ fn main() {
     if let Some(v) = get("--alpha").and_then(|s| s.parse().ok()) {
         opts.poisson.point_weight = v;
     }
+    if let Some(v) = get("--coh").and_then(|s| s.parse().ok()) {
+        opts.poisson.fine_coherence = v;
+    }
     if let Some(v) = get("--trim").and_then(|s| s.parse().ok()) {
         opts.trim.threshold = v;
     }

@@ -46,6 +46,7 @@ fn main() {
     let poisson = PoissonOptions {
         samples_per_node: num("--spn", PoissonOptions::default().samples_per_node),
         point_weight: num("--alpha", PoissonOptions::default().point_weight),
+        fine_coherence: num("--coh", PoissonOptions::default().fine_coherence),
         ..Default::default()
     };
     let opts = AreaOptions {

@@ -92,6 +92,14 @@ pub struct PoissonOptions {
     /// same. `false`: marching tetrahedra on every finest cube. Default
     /// true.
     pub coarse_closure: bool,
+    /// Normal coherence below which a sample's normal is splatted one level
+    /// finer than the splat level (`[0, 1]`; 0 = every sample at the splat
+    /// level). The coherence of a sample is `|V(s)| / A(s)`: the splatted
+    /// normal field at the sample over the splatted area weight there — 1
+    /// where the normals around agree, lower where the surface turns within
+    /// a splat cell (ruffles, folds). Repeated level by level with the
+    /// samples still incoherent, down to the finest. Default 0.94.
+    pub fine_coherence: f64,
 }
 
 impl Default for PoissonOptions {
@@ -106,6 +114,7 @@ impl Default for PoissonOptions {
             cg_tolerance: 1e-5,
             cg_max_full: 300,
             coarse_closure: true,
+            fine_coherence: 0.94,
         }
     }
 }
@@ -144,6 +153,12 @@ impl PoissonOptions {
             return Err(Error::option(
                 "samples_per_node",
                 format!("must be finite and > 0, got {}", self.samples_per_node),
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.fine_coherence) {
+            return Err(Error::option(
+                "fine_coherence",
+                format!("must be in [0, 1], got {}", self.fine_coherence),
             ));
         }
         if self.cg_iterations == 0 || self.cg_max_full == 0 {
@@ -190,6 +205,8 @@ pub struct PoissonReport {
     pub cell_size: f64,
     /// Per level, coarse to fine.
     pub levels: Vec<LevelReport>,
+    /// Samples whose normal was splatted at each level (as `levels`).
+    pub splat_samples: Vec<usize>,
     /// Triangles dropped because a vertex lay on the box's upper faces
     /// (0 unless the surface leaves the box).
     pub dropped_triangles: usize,
@@ -214,6 +231,8 @@ struct Sample {
     p: [f64; 3],
     n: [f64; 3],
     w: f64,
+    /// Level index (into the octree levels) its normal is splatted at.
+    lvl: u8,
 }
 
 struct Level {
@@ -806,6 +825,7 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
             p: std::array::from_fn(|k| (p[k] - origin[k]) * inv),
             n: [nrm.x, nrm.y, nrm.z],
             w: w * inv * inv,
+            lvl: 0,
         })
         .collect();
     // Samples in Morton order of their finest cell (stable: ties keep the
@@ -929,67 +949,118 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
     while ls > 0 && (1.0 / levels[ls].res as f64).powi(2) < opts.samples_per_node * a_med {
         ls -= 1;
     }
-    let v_splat: Vec<[f64; 3]> = {
-        let l = &levels[ls];
-        let bins = &bins_by_level[ls];
+    // Each sample's splat level: the splat level, or finer while the
+    // normals around it, splatted at the current level by the samples
+    // still there, are incoherent (`fine_coherence`).
+    for s in samples.iter_mut() {
+        s.lvl = ls as u8;
+    }
+    if opts.fine_coherence > 0.0 {
+        for cur in ls..nl - 1 {
+            let l = &levels[cur];
+            let bins = &bins_by_level[cur];
+            let splat4: Vec<[f64; 4]> = (0..l.n_active)
+                .into_par_iter()
+                .map(|i| {
+                    let mut acc = [0.0; 4];
+                    for_each_cell_sample(l, bins, &samples, i, |e, w, s| {
+                        if s.lvl as usize == cur {
+                            let wa = w[e] * s.w;
+                            for k in 0..3 {
+                                acc[k] += wa * s.n[k];
+                            }
+                            acc[3] += wa;
+                        }
+                    });
+                    acc
+                })
+                .collect();
+            // Incoherence 1 − |V|/A per sample still at this level.
+            let incoh: Vec<f64> = samples
+                .par_iter()
+                .map(|s| {
+                    if s.lvl as usize != cur {
+                        return f64::NAN;
+                    }
+                    let (c, t) = cell_of(&s.p, l.res);
+                    let w = trilinear(t);
+                    let mut acc = [0.0; 4];
+                    for (e, we) in w.iter().enumerate() {
+                        let j = l.get(
+                            c[0] as i64 + bit(e, 0) as i64,
+                            c[1] as i64 + bit(e, 1) as i64,
+                            c[2] as i64 + bit(e, 2) as i64,
+                        );
+                        if (j as usize) < l.n_active {
+                            for k in 0..4 {
+                                acc[k] += we * splat4[j as usize][k];
+                            }
+                        }
+                    }
+                    if acc[3] <= 0.0 {
+                        return f64::NAN;
+                    }
+                    let v = (acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]).sqrt();
+                    1.0 - v / acc[3]
+                })
+                .collect();
+            let bound = 1.0 - opts.fine_coherence;
+            let finer: Vec<bool> = incoh.iter().map(|&x| x > bound).collect();
+            let mut any = false;
+            for (s, f) in samples.iter_mut().zip(finer) {
+                if f {
+                    s.lvl += 1;
+                    any = true;
+                }
+            }
+            if !any {
+                break;
+            }
+        }
+    }
+    let mut per_level = vec![0usize; nl];
+    for s in &samples {
+        per_level[s.lvl as usize] += 1;
+    }
+    let splat = |li: usize| -> Vec<[f64; 3]> {
+        let l = &levels[li];
+        let bins = &bins_by_level[li];
         let h = 1.0 / l.res as f64;
         let inv_h3 = 1.0 / (h * h * h);
-        (0..l.n_active)
+        let mut v: Vec<[f64; 3]> = (0..l.n_active)
             .into_par_iter()
             .map(|i| {
                 let mut acc = [0.0; 3];
                 for_each_cell_sample(l, bins, &samples, i, |e, w, s| {
-                    let wa = w[e] * s.w * inv_h3;
-                    for k in 0..3 {
-                        acc[k] += wa * s.n[k];
+                    if s.lvl as usize == li {
+                        let wa = w[e] * s.w * inv_h3;
+                        for k in 0..3 {
+                            acc[k] += wa * s.n[k];
+                        }
                     }
                 });
                 acc
             })
-            .collect()
+            .collect();
+        v.resize(l.coords.len(), [0.0; 3]);
+        v
     };
-    for li in ls..nl {
+    // V_d per splat level (empty: no sample there).
+    let v_by: Vec<Vec<[f64; 3]>> = (0..nl)
+        .map(|d| {
+            if d >= ls && (d == ls || per_level[d] > 0) {
+                splat(d)
+            } else {
+                Vec::new()
+            }
+        })
+        .collect();
+    // ∫V·∇B_i on level `li` for a field `v` given on its stored nodes.
+    let integrate = |li: usize, v: &[[f64; 3]]| -> Vec<f64> {
         let l = &levels[li];
         let h = 1.0 / l.res as f64;
         let res = l.res as i64;
-        let v: Vec<[f64; 3]> = if li == ls {
-            let mut v = v_splat.clone();
-            v.resize(l.coords.len(), [0.0; 3]);
-            v
-        } else {
-            let lsl = &levels[ls];
-            let f = (1u32 << (l.d - lsl.d)) as f64;
-            l.coords
-                .par_iter()
-                .map(|c| {
-                    let p = [c[0] as f64 / f, c[1] as f64 / f, c[2] as f64 / f];
-                    let cc = [
-                        p[0].floor().min(lsl.res as f64 - 1.0),
-                        p[1].floor().min(lsl.res as f64 - 1.0),
-                        p[2].floor().min(lsl.res as f64 - 1.0),
-                    ];
-                    let w = trilinear([p[0] - cc[0], p[1] - cc[1], p[2] - cc[2]]);
-                    let mut acc = [0.0; 3];
-                    for (e, we) in w.iter().enumerate() {
-                        if *we == 0.0 {
-                            continue;
-                        }
-                        let j = lsl.get(
-                            cc[0] as i64 + bit(e, 0) as i64,
-                            cc[1] as i64 + bit(e, 1) as i64,
-                            cc[2] as i64 + bit(e, 2) as i64,
-                        );
-                        if (j as usize) < lsl.n_active {
-                            for k in 0..3 {
-                                acc[k] += we * v_splat[j as usize][k];
-                            }
-                        }
-                    }
-                    acc
-                })
-                .collect()
-        };
-        let b: Vec<f64> = (0..l.n_active)
+        (0..l.n_active)
             .into_par_iter()
             .map(|i| {
                 let n = l.coords[i];
@@ -1009,33 +1080,50 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
                 }
                 acc
             })
-            .collect();
+            .collect()
+    };
+    // Level li ≥ ls: the fields splatted at li and coarser, prolongated
+    // and integrated exactly there, plus the finer fields' integrals
+    // restricted.
+    let mut finer_part: Vec<f64> = Vec::new();
+    for li in (ls..nl).rev() {
+        let mut v = prolong_field(&levels, ls, li, &v_by[ls]);
+        for d in ls + 1..=li {
+            if v_by[d].is_empty() {
+                continue;
+            }
+            let vf = prolong_field(&levels, d, li, &v_by[d]);
+            for (a, b) in v.iter_mut().zip(&vf) {
+                for k in 0..3 {
+                    a[k] += b[k];
+                }
+            }
+        }
+        let mut b = integrate(li, &v);
+        if !finer_part.is_empty() {
+            let r = restrict(&levels[li], &levels[li + 1], &finer_part);
+            for (a, x) in b.iter_mut().zip(&r) {
+                *a += x;
+            }
+            finer_part = r;
+        }
+        if li > ls {
+            // What level li's own field adds to the coarser levels.
+            if !v_by[li].is_empty() {
+                let e = integrate(li, &v_by[li]);
+                if finer_part.is_empty() {
+                    finer_part = e;
+                } else {
+                    for (a, x) in finer_part.iter_mut().zip(&e) {
+                        *a += x;
+                    }
+                }
+            }
+        }
         rhs_by_level[li] = b;
     }
     for li in (0..ls).rev() {
-        let (coarse, fine) = (&levels[li], &levels[li + 1]);
-        let bf = &rhs_by_level[li + 1];
-        let bc: Vec<f64> = (0..coarse.n_active)
-            .into_par_iter()
-            .map(|i| {
-                let c = coarse.coords[i];
-                let mut acc = 0.0;
-                for o in 0..27 {
-                    let dd = offset_of(o);
-                    let j = fine.get(
-                        2 * c[0] as i64 + dd[0] as i64,
-                        2 * c[1] as i64 + dd[1] as i64,
-                        2 * c[2] as i64 + dd[2] as i64,
-                    );
-                    if (j as usize) < fine.n_active {
-                        let w: f64 = dd.iter().map(|&x| if x == 0 { 1.0 } else { 0.5 }).product();
-                        acc += w * bf[j as usize];
-                    }
-                }
-                acc
-            })
-            .collect();
-        rhs_by_level[li] = bc;
+        rhs_by_level[li] = restrict(&levels[li], &levels[li + 1], &rhs_by_level[li + 1]);
     }
     timings.insert("assemble".into(), t.elapsed().as_secs_f64());
 
@@ -1263,10 +1351,77 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
             iso_value: iso,
             cell_size: size / res,
             levels: reports,
+            splat_samples: per_level,
             dropped_triangles: dropped,
             timings,
         },
     })
+}
+
+/// A field given on the stored nodes of level `from` (zero beyond its
+/// active nodes), prolongated exactly (trilinearly) to the stored nodes of
+/// the finer or equal level `to`.
+fn prolong_field(levels: &[Level], from: usize, to: usize, v: &[[f64; 3]]) -> Vec<[f64; 3]> {
+    if from == to {
+        return v.to_vec();
+    }
+    let lsl = &levels[from];
+    let l = &levels[to];
+    let f = (1u32 << (l.d - lsl.d)) as f64;
+    l.coords
+        .par_iter()
+        .map(|c| {
+            let p = [c[0] as f64 / f, c[1] as f64 / f, c[2] as f64 / f];
+            let cc = [
+                p[0].floor().min(lsl.res as f64 - 1.0),
+                p[1].floor().min(lsl.res as f64 - 1.0),
+                p[2].floor().min(lsl.res as f64 - 1.0),
+            ];
+            let w = trilinear([p[0] - cc[0], p[1] - cc[1], p[2] - cc[2]]);
+            let mut acc = [0.0; 3];
+            for (e, we) in w.iter().enumerate() {
+                if *we == 0.0 {
+                    continue;
+                }
+                let j = lsl.get(
+                    cc[0] as i64 + bit(e, 0) as i64,
+                    cc[1] as i64 + bit(e, 1) as i64,
+                    cc[2] as i64 + bit(e, 2) as i64,
+                );
+                if (j as usize) < lsl.n_active {
+                    for k in 0..3 {
+                        acc[k] += we * v[j as usize][k];
+                    }
+                }
+            }
+            acc
+        })
+        .collect()
+}
+
+/// Right-hand side on the active nodes of `fine` restricted exactly to the
+/// active nodes of the next coarser level `coarse` (`B^c = Σ w B^f`).
+fn restrict(coarse: &Level, fine: &Level, bf: &[f64]) -> Vec<f64> {
+    (0..coarse.n_active)
+        .into_par_iter()
+        .map(|i| {
+            let c = coarse.coords[i];
+            let mut acc = 0.0;
+            for o in 0..27 {
+                let dd = offset_of(o);
+                let j = fine.get(
+                    2 * c[0] as i64 + dd[0] as i64,
+                    2 * c[1] as i64 + dd[1] as i64,
+                    2 * c[2] as i64 + dd[2] as i64,
+                );
+                if (j as usize) < fine.n_active {
+                    let w: f64 = dd.iter().map(|&x| if x == 0 { 1.0 } else { 0.5 }).product();
+                    acc += w * bf[j as usize];
+                }
+            }
+            acc
+        })
+        .collect()
 }
 
 /// Radius of the density kernel in cells of the density level: the
@@ -1952,9 +2107,112 @@ mod tests {
         assert_eq!(a.mesh.area().to_bits(), b.mesh.area().to_bits());
     }
 
+    /// A square sheet 4 × 4 with ruffles of amplitude 0.12 and wavelength
+    /// 0.5 across half of it (y > 0), flat elsewhere.
+    fn ruffled(n: usize) -> Vec<Point3<f64>> {
+        let mut st = 7u64;
+        let mut next = || {
+            st = st
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (st >> 11) as f64 / (1u64 << 53) as f64
+        };
+        (0..n)
+            .map(|_| {
+                let (x, y) = (4.0 * next() - 2.0, 4.0 * next() - 2.0);
+                let z = if y > 0.0 {
+                    0.12 * (2.0 * std::f64::consts::PI * x / 0.5).sin() * (y / 0.5).min(1.0)
+                } else {
+                    0.0
+                };
+                Point3::new(x, y, z)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn incoherent_normals_are_splatted_finer_and_deterministic() {
+        let pts = ruffled(20_000);
+        let oc = estimate_normals(&pts, &NormalOptions::default()).unwrap();
+        let o = PoissonOptions {
+            depth: 7,
+            samples_per_node: 4.0,
+            ..Default::default()
+        };
+        let run = |threads: usize, o: &PoissonOptions| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| reconstruct(&oc, o).unwrap())
+        };
+        let (a, b) = (run(1, &o), run(2, &o));
+        let sp = &a.report.splat_samples;
+        let first = sp.iter().position(|&c| c > 0).unwrap();
+        let finer: usize = sp[first + 1..].iter().sum();
+        // Some (the ruffled half), not all, samples go finer.
+        assert!(
+            finer > pts.len() / 10 && finer < pts.len() * 9 / 10,
+            "splat levels {sp:?}"
+        );
+        assert_eq!(sp.iter().sum::<usize>(), pts.len());
+        assert_eq!(a.mesh.faces, b.mesh.faces);
+        assert_eq!(a.mesh.vertices.positions, b.mesh.vertices.positions);
+        assert_eq!(a.density, b.density);
+        // Finer splats follow the ruffles: the sheet's area within 1 of
+        // the centre (inside the sampled square) grows toward the truth.
+        let coarse = run(
+            2,
+            &PoissonOptions {
+                fine_coherence: 0.0,
+                ..o.clone()
+            },
+        );
+        assert_eq!(
+            coarse
+                .report
+                .splat_samples
+                .iter()
+                .filter(|&&c| c > 0)
+                .count(),
+            1
+        );
+        let inner = |m: &PoissonMesh| -> f64 {
+            let vp = &m.mesh.vertices.positions;
+            m.mesh
+                .faces
+                .iter()
+                .filter(|f| {
+                    let c = (vp[f[0] as usize].coords + vp[f[1] as usize].coords) * 0.5;
+                    c.x.abs() < 1.0 && c.y > 0.6 && c.y < 1.6 && c.z.abs() < 0.5
+                })
+                .map(|f| {
+                    let (p, q, r) = (vp[f[0] as usize], vp[f[1] as usize], vp[f[2] as usize]);
+                    0.5 * (q - p).cross(&(r - p)).norm()
+                })
+                .sum()
+        };
+        // Truth of the ruffled strip |x| < 1, 0.6 < y < 1.6.
+        let k = 2.0 * std::f64::consts::PI / 0.5;
+        let steps = 20_000;
+        let line: f64 = (0..steps)
+            .map(|i| {
+                let x = -1.0 + 2.0 * (i as f64 + 0.5) / steps as f64;
+                (1.0 + (0.12 * k * (k * x).cos()).powi(2)).sqrt() * 2.0 / steps as f64
+            })
+            .sum();
+        let truth = line * 1.0;
+        let (ef, ec) = (inner(&a) / truth - 1.0, inner(&coarse) / truth - 1.0);
+        assert!(ef.abs() < ec.abs(), "fine {ef:+.4} coarse {ec:+.4}");
+    }
+
     #[test]
     fn options_are_validated() {
         let bad = [
+            PoissonOptions {
+                fine_coherence: 1.5,
+                ..Default::default()
+            },
             PoissonOptions {
                 depth: 1,
                 ..Default::default()
