@@ -225,7 +225,7 @@ def test_leaf_mesh_parameters_change_the_mesh(ms, plants):
     ms.set_current_mesh(0)
     coarse = ms.apply_filter("generate_plant_leaf_meshes", separate_layers=False, depth=4)
     ms.set_current_mesh(0)
-    trimmed = ms.apply_filter("generate_plant_leaf_meshes", separate_layers=False, trim=2.0)
+    trimmed = ms.apply_filter("generate_plant_leaf_meshes", separate_layers=False, trim=0.8)
     assert coarse["faces"] < base["faces"]
     assert trimmed["total_leaf_area"] < base["total_leaf_area"]
     ms.set_current_mesh(0)

@@ -98,7 +98,12 @@ pub struct PoissonOptions {
     /// normal field at the sample over the splatted area weight there — 1
     /// where the normals around agree, lower where the surface turns within
     /// a splat cell (ruffles, folds). Repeated level by level with the
-    /// samples still incoherent, down to the finest. Default 0.94.
+    /// samples still incoherent, down to the finest. Default 0 (off): 0.94
+    /// took the synthetic leaf-area MAPE at 20 000 points from 7.2 to
+    /// 5.1 % (lettuce 14 → 6 %), but at 60 000 points from 5.0 to 7.3 %
+    /// (chilli 4 → 20 %: where the noise is as large as the finer cells,
+    /// every normal looks incoherent and the surface follows the noise).
+    /// It needs a bound set by the noise before it can be the default.
     pub fine_coherence: f64,
 }
 
@@ -114,7 +119,7 @@ impl Default for PoissonOptions {
             cg_tolerance: 1e-5,
             cg_max_full: 300,
             coarse_closure: true,
-            fine_coherence: 0.94,
+            fine_coherence: 0.0,
         }
     }
 }
@@ -2137,6 +2142,7 @@ mod tests {
         let o = PoissonOptions {
             depth: 7,
             samples_per_node: 4.0,
+            fine_coherence: 0.94,
             ..Default::default()
         };
         let run = |threads: usize, o: &PoissonOptions| {
