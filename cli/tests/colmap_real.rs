@@ -688,8 +688,8 @@ fn colmap_sfm_on_a_rendered_capture_registers_the_true_cameras() {
                 s(&images),
                 "--output_path",
                 s(&sparse),
-                // One thread: the mapper's result then does not depend on
-                // scheduling (with a pool one run put a camera 1.3 % off).
+                // One thread: fewer scheduling effects (results still vary
+                // a little from run to run; see the bound below).
                 "--Mapper.num_threads",
                 "1",
             ],
@@ -727,7 +727,12 @@ fn colmap_sfm_on_a_rendered_capture_registers_the_true_cameras() {
             .collect::<Vec<_>>()
     );
     assert!(reg >= 15, "only {reg} of 16 images registered");
-    assert!(rms <= 0.005 && max <= 0.01, "rms {rms}, max {max}");
+    // COLMAP 3.8's CPU pipeline is not run-to-run deterministic here even
+    // with the mapper (and, tried, SIFT extraction and matching) on one
+    // thread: five runs read rms 0.10–0.39 %, max 0.18–1.25 % of the ring
+    // spread (one over the former 1 % bound). A wrong registration is off
+    // by tens of percent, so the bound on the worst camera is 2 %.
+    assert!(rms <= 0.005 && max <= 0.02, "rms {rms}, max {max}");
     // The same check on pycolmap 4.2.1's reconstruction of the capture.
     let py_out = t.join("pycolmap");
     let t0 = std::time::Instant::now();
