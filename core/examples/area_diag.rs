@@ -90,6 +90,7 @@ fn main() {
                 samples_per_node: num("--spn", 1.5),
                 point_weight: num("--alpha", 4.0),
                 fine_coherence: num("--coh", PoissonOptions::default().fine_coherence),
+                noise_cells: num("--nc", PoissonOptions::default().noise_cells),
                 ..Default::default()
             };
             let extent = (hi - lo).max();
@@ -150,9 +151,13 @@ fn main() {
             let csize = pm.report.cell_size;
             if args.iter().any(|a| a == "--levels") {
                 println!(
-                    "report: density depth {} iso {:.4} levels {:?}",
+                    "report: cell {:.4} density depth {} iso {:.4} noise {:.4} (true {:.4}) splat {:?} levels {:?}",
+                    pm.report.cell_size,
                     pm.report.density_depth,
                     pm.report.iso_value,
+                    pm.report.noise,
+                    so.noise * plant.truth.frame.scale,
+                    pm.report.splat_samples,
                     pm.report
                         .levels
                         .iter()

@@ -8,7 +8,7 @@
 //! cargo run --release -p plantscan-core --example area_eval -- \
 //!     [--points 100000] [--seeds 1,2] [--species maize,tomato,...]
 //!     [--holes 4] [--noise 0.05] [--curl 1.0] [--verbose]
-//!     [--spn S] [--alpha A] [--trim T] [--cell C]   (option overrides)
+//!     [--spn S] [--alpha A] [--coh C] [--nc N] [--trim T] [--cell C]   (option overrides)
 //! ```
 
 use std::time::Instant;
@@ -56,6 +56,9 @@ fn main() {
     }
     if let Some(v) = get("--coh").and_then(|s| s.parse().ok()) {
         opts.poisson.fine_coherence = v;
+    }
+    if let Some(v) = get("--nc").and_then(|s| s.parse().ok()) {
+        opts.poisson.noise_cells = v;
     }
     if let Some(v) = get("--trim").and_then(|s| s.parse().ok()) {
         opts.trim.threshold = v;

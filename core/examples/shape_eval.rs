@@ -47,6 +47,7 @@ fn main() {
         samples_per_node: num("--spn", PoissonOptions::default().samples_per_node),
         point_weight: num("--alpha", PoissonOptions::default().point_weight),
         fine_coherence: num("--coh", PoissonOptions::default().fine_coherence),
+        noise_cells: num("--nc", PoissonOptions::default().noise_cells),
         ..Default::default()
     };
     let opts = AreaOptions {

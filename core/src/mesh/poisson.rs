@@ -98,13 +98,20 @@ pub struct PoissonOptions {
     /// normal field at the sample over the splatted area weight there — 1
     /// where the normals around agree, lower where the surface turns within
     /// a splat cell (ruffles, folds). Repeated level by level with the
-    /// samples still incoherent, down to the finest. Default 0 (off): 0.94
-    /// took the synthetic leaf-area MAPE at 20 000 points from 7.2 to
-    /// 5.1 % (lettuce 14 → 6 %), but at 60 000 points from 5.0 to 7.3 %
-    /// (chilli 4 → 20 %: where the noise is as large as the finer cells,
-    /// every normal looks incoherent and the surface follows the noise).
-    /// It needs a bound set by the noise before it can be the default.
+    /// samples still incoherent, down to the finest level the noise bound
+    /// (`noise_cells`) allows. Default 0.94: with the bound, the synthetic
+    /// leaf-area MAPE went 7.2 → 5.1 % at 20 000 points and 5.0 → 4.0 % at
+    /// 60 000 (without it 0.94 took chilli at 60 000 points 4 → 20 %: the
+    /// noise is as large as the finer cells there; docs/mesh.md).
     pub fine_coherence: f64,
+    /// Noise bound of the finer splat (`fine_coherence`): a normal goes to
+    /// a finer level only if that level's cell `h` satisfies
+    /// `h ≥ noise_cells · σ² / s`, with σ the estimated noise of the
+    /// samples ([`PoissonReport::noise`]) and `s` the median sample
+    /// spacing — `h ≥ noise_cells · σ` where the noise equals the spacing,
+    /// stricter where it exceeds it (the normals are noise there too), so
+    /// the surface does not follow the noise. 0 = no bound. Default 4.
+    pub noise_cells: f64,
 }
 
 impl Default for PoissonOptions {
@@ -119,7 +126,8 @@ impl Default for PoissonOptions {
             cg_tolerance: 1e-5,
             cg_max_full: 300,
             coarse_closure: true,
-            fine_coherence: 0.0,
+            fine_coherence: 0.94,
+            noise_cells: 4.0,
         }
     }
 }
@@ -164,6 +172,12 @@ impl PoissonOptions {
             return Err(Error::option(
                 "fine_coherence",
                 format!("must be in [0, 1], got {}", self.fine_coherence),
+            ));
+        }
+        if !(self.noise_cells.is_finite() && self.noise_cells >= 0.0) {
+            return Err(Error::option(
+                "noise_cells",
+                format!("must be finite and ≥ 0, got {}", self.noise_cells),
             ));
         }
         if self.cg_iterations == 0 || self.cg_max_full == 0 {
@@ -212,6 +226,12 @@ pub struct PoissonReport {
     pub levels: Vec<LevelReport>,
     /// Samples whose normal was splatted at each level (as `levels`).
     pub splat_samples: Vec<usize>,
+    /// Estimated position noise σ of the samples (model units): median
+    /// over (at most ~4 000, evenly strided) samples of the RMS residual of
+    /// a quadric fitted to the samples within 2.5 spacings (residual
+    /// degrees of freedom accounted for). Computed only when the finer
+    /// splat is on (`fine_coherence` > 0 and `noise_cells` > 0), else 0.
+    pub noise: f64,
     /// Triangles dropped because a vertex lay on the box's upper faces
     /// (0 unless the surface leaves the box).
     pub dropped_triangles: usize,
@@ -960,8 +980,26 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
     for s in samples.iter_mut() {
         s.lvl = ls as u8;
     }
+    let mut noise = 0.0;
     if opts.fine_coherence > 0.0 {
-        for cur in ls..nl - 1 {
+        // Finest level a normal may go to: cells ≥ noise_cells × σ.
+        let mut finest = nl - 1;
+        if opts.noise_cells > 0.0 {
+            let spacing = a_med.max(0.0).sqrt();
+            let r = NOISE_RADIUS * spacing;
+            let mut gl = nl - 1;
+            while gl > 0 && (1.0 / levels[gl].res as f64) < r {
+                gl -= 1;
+            }
+            noise = noise_sigma(&levels[gl], &bins_by_level[gl], &samples, r);
+            // Cell ≥ c σ²/s: c σ where the spacing is σ, stricter where the
+            // noise exceeds the spacing (there the normals are noise too).
+            let bound = opts.noise_cells * noise * noise / spacing.max(f64::MIN_POSITIVE);
+            while finest > ls && (1.0 / levels[finest].res as f64) < bound {
+                finest -= 1;
+            }
+        }
+        for cur in ls..finest {
             let l = &levels[cur];
             let bins = &bins_by_level[cur];
             let splat4: Vec<[f64; 4]> = (0..l.n_active)
@@ -988,20 +1026,7 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
                         return f64::NAN;
                     }
                     let (c, t) = cell_of(&s.p, l.res);
-                    let w = trilinear(t);
-                    let mut acc = [0.0; 4];
-                    for (e, we) in w.iter().enumerate() {
-                        let j = l.get(
-                            c[0] as i64 + bit(e, 0) as i64,
-                            c[1] as i64 + bit(e, 1) as i64,
-                            c[2] as i64 + bit(e, 2) as i64,
-                        );
-                        if (j as usize) < l.n_active {
-                            for k in 0..4 {
-                                acc[k] += we * splat4[j as usize][k];
-                            }
-                        }
-                    }
+                    let acc = gather_trilinear(l, c.map(|x| x as i64), &trilinear(t), &splat4);
                     if acc[3] <= 0.0 {
                         return f64::NAN;
                     }
@@ -1249,7 +1274,8 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
     // edge for any placement of the sheet in the grid). Normalised by its
     // median at (at most ~20 000, evenly strided) samples.
     let radius = DENSITY_RADIUS / levels[dl].res as f64;
-    let kd = |p: &[f64; 3]| kernel_density(&levels[dl], &bins_by_level[dl], &samples, radius, p);
+    let kgrid = KernelGrid::new(&levels[dl], &bins_by_level[dl], &samples);
+    let kd = |p: &[f64; 3]| kgrid.density(radius, p);
     let stride = samples.len().div_ceil(20_000).max(1);
     let mut ds: Vec<f64> = samples
         .par_iter()
@@ -1323,7 +1349,9 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
         .iter()
         .map(|v| std::array::from_fn(|k| v.1[k] / res))
         .collect();
+    let td = Instant::now();
     let density: Vec<f64> = unit.par_iter().map(|p| kd(p) / dens_median).collect();
+    timings.insert("vertex_density".into(), td.elapsed().as_secs_f64());
     drop(bins_by_level);
     let positions: Vec<Point3<f64>> = unit
         .iter()
@@ -1357,6 +1385,7 @@ pub fn reconstruct(cloud: &OrientedCloud, opts: &PoissonOptions) -> Result<Poiss
             cell_size: size / res,
             levels: reports,
             splat_samples: per_level,
+            noise: noise * size,
             dropped_triangles: dropped,
             timings,
         },
@@ -1383,25 +1412,39 @@ fn prolong_field(levels: &[Level], from: usize, to: usize, v: &[[f64; 3]]) -> Ve
                 p[2].floor().min(lsl.res as f64 - 1.0),
             ];
             let w = trilinear([p[0] - cc[0], p[1] - cc[1], p[2] - cc[2]]);
-            let mut acc = [0.0; 3];
-            for (e, we) in w.iter().enumerate() {
-                if *we == 0.0 {
-                    continue;
-                }
-                let j = lsl.get(
-                    cc[0] as i64 + bit(e, 0) as i64,
-                    cc[1] as i64 + bit(e, 1) as i64,
-                    cc[2] as i64 + bit(e, 2) as i64,
-                );
-                if (j as usize) < lsl.n_active {
-                    for k in 0..3 {
-                        acc[k] += we * v[j as usize][k];
-                    }
-                }
-            }
-            acc
+            gather_trilinear(lsl, cc.map(|x| x as i64), &w, v)
         })
         .collect()
+}
+
+/// `Σ_e w[e] v[node e]` over the 8 corners of cell `c` of level `l`
+/// (corner `e` at `c + bits(e)`), counting only active nodes and skipping
+/// zero weights: the trilinear read-back of a field given on the active
+/// nodes.
+#[inline]
+fn gather_trilinear<const N: usize>(
+    l: &Level,
+    c: [i64; 3],
+    w: &[f64; 8],
+    v: &[[f64; N]],
+) -> [f64; N] {
+    let mut acc = [0.0; N];
+    for (e, &we) in w.iter().enumerate() {
+        if we == 0.0 {
+            continue;
+        }
+        let j = l.get(
+            c[0] + bit(e, 0) as i64,
+            c[1] + bit(e, 1) as i64,
+            c[2] + bit(e, 2) as i64,
+        );
+        if (j as usize) < l.n_active {
+            for k in 0..N {
+                acc[k] += we * v[j as usize][k];
+            }
+        }
+    }
+    acc
 }
 
 /// Right-hand side on the active nodes of `fine` restricted exactly to the
@@ -1429,49 +1472,174 @@ fn restrict(coarse: &Level, fine: &Level, bf: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// Radius (in sample spacings, `√` of the median area weight) within which
+/// the noise estimate takes its nearest samples.
+const NOISE_RADIUS: f64 = 3.5;
+
+/// Samples per quadric fit of the noise estimate (14 residual degrees of
+/// freedom).
+const NOISE_NEIGHBOURS: usize = 20;
+
+/// At most about this many samples (evenly strided) estimate the noise.
+const NOISE_SAMPLES: usize = 4000;
+
+/// Noise σ of the samples (unit coordinates): the median over evenly
+/// strided samples of `√(RSS / (m − 6))`, the residual of the
+/// least-squares quadric `w = a u² + b uv + c v² + d u + e v + f` in the
+/// PCA frame of the `m` = [`NOISE_NEIGHBOURS`] nearest samples within `r`
+/// (binned at level `l`; samples with fewer are skipped). Smooth curvature is absorbed by the quadric, so on a
+/// surface smooth at the scale `r` this is the noise along the normal.
+fn noise_sigma(l: &Level, bins: &(Vec<u32>, Vec<u32>), samples: &[Sample], r: f64) -> f64 {
+    use nalgebra::{Matrix3, Matrix6, Vector6};
+    let (start, order) = bins;
+    let res = l.res as f64;
+    let stride = samples.len().div_ceil(NOISE_SAMPLES).max(1);
+    let nk = NOISE_NEIGHBOURS;
+    let mut sig: Vec<f64> = samples
+        .par_iter()
+        .step_by(stride)
+        .filter_map(|s| {
+            let p = &s.p;
+            let lo: [i64; 3] = std::array::from_fn(|k| ((p[k] - r) * res).floor() as i64);
+            let hi: [i64; 3] = std::array::from_fn(|k| ((p[k] + r) * res).floor() as i64);
+            let mut cand: Vec<(f64, u32, [f64; 3])> = Vec::with_capacity(64);
+            for z in lo[2]..=hi[2] {
+                for y in lo[1]..=hi[1] {
+                    for x in lo[0]..=hi[0] {
+                        let cn = l.get(x, y, z);
+                        if cn == NONE {
+                            continue;
+                        }
+                        let cn = cn as usize;
+                        for &si in &order[start[cn] as usize..start[cn + 1] as usize] {
+                            let q = &samples[si as usize].p;
+                            let d: [f64; 3] = std::array::from_fn(|k| (q[k] - p[k]) / r);
+                            let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                            if d2 < 1.0 {
+                                cand.push((d2, si, d));
+                            }
+                        }
+                    }
+                }
+            }
+            if cand.len() < nk {
+                return None;
+            }
+            cand.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let nb: Vec<[f64; 3]> = cand[..nk].iter().map(|c| c.2).collect();
+            let m = nk;
+            let mut c = [0.0; 3];
+            for d in &nb {
+                for k in 0..3 {
+                    c[k] += d[k] / m as f64;
+                }
+            }
+            let mut cov: Matrix3<f64> = Matrix3::zeros();
+            for d in &nb {
+                for i in 0..3 {
+                    for j in 0..3 {
+                        cov[(i, j)] += (d[i] - c[i]) * (d[j] - c[j]);
+                    }
+                }
+            }
+            let eig = cov.symmetric_eigen();
+            let mut ix = [0usize, 1, 2];
+            ix.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+            let ax: [nalgebra::Vector3<f64>; 3] =
+                std::array::from_fn(|k| eig.eigenvectors.column(ix[k]).into_owned());
+            let local: Vec<[f64; 3]> = nb
+                .iter()
+                .map(|d| {
+                    let v = nalgebra::Vector3::new(d[0] - c[0], d[1] - c[1], d[2] - c[2]);
+                    [ax[0].dot(&v), ax[1].dot(&v), ax[2].dot(&v)]
+                })
+                .collect();
+            let row =
+                |q: &[f64; 3]| Vector6::new(q[0] * q[0], q[0] * q[1], q[1] * q[1], q[0], q[1], 1.0);
+            let mut ata: Matrix6<f64> = Matrix6::zeros();
+            let mut atb: Vector6<f64> = Vector6::zeros();
+            for q in &local {
+                let a = row(q);
+                ata += a * a.transpose();
+                atb += a * q[2];
+            }
+            let coef = ata.cholesky()?.solve(&atb);
+            let rss: f64 = local
+                .iter()
+                .map(|q| (q[2] - row(q).dot(&coef)).powi(2))
+                .sum();
+            Some((rss / (m - 6) as f64).sqrt() * r)
+        })
+        .collect();
+    if sig.is_empty() {
+        return 0.0;
+    }
+    sig.sort_unstable_by(f64::total_cmp);
+    sig[sig.len() / 2]
+}
+
 /// Radius of the density kernel in cells of the density level: the
 /// biweight `(1 − r²/a²)²` with `a = √(8/3)` cells has, on a plane, the
 /// per-axis variance `h²/3` of the trilinear splat followed by trilinear
 /// interpolation.
 const DENSITY_RADIUS: f64 = 1.632_993_161_855_452;
 
-/// Sample count around `p` weighted by the biweight kernel of radius `a`
-/// (unit coordinates), from the samples binned at level `l`. Cells and
-/// their samples are visited in a fixed order: the same bits for any
-/// thread count.
-fn kernel_density(
-    l: &Level,
-    bins: &(Vec<u32>, Vec<u32>),
-    samples: &[Sample],
-    a: f64,
-    p: &[f64; 3],
-) -> f64 {
-    let (start, order) = bins;
-    let res = l.res as f64;
-    let a2 = a * a;
-    let lo: [i64; 3] = std::array::from_fn(|k| ((p[k] - a) * res).floor() as i64);
-    let hi: [i64; 3] = std::array::from_fn(|k| ((p[k] + a) * res).floor() as i64);
-    let mut acc = 0.0;
-    for z in lo[2]..=hi[2] {
-        for y in lo[1]..=hi[1] {
-            for x in lo[0]..=hi[0] {
-                let cn = l.get(x, y, z);
-                if cn == NONE {
-                    continue;
-                }
-                let cn = cn as usize;
-                for &si in &order[start[cn] as usize..start[cn + 1] as usize] {
-                    let q = &samples[si as usize].p;
-                    let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
-                    if d2 < a2 {
-                        let t = 1.0 - d2 / a2;
+/// The samples binned at one level for the radial density kernel: their
+/// positions copied in bin order (each cell's samples contiguous), so a
+/// query streams through memory.
+struct KernelGrid<'a> {
+    l: &'a Level,
+    start: &'a [u32],
+    pos: Vec<[f64; 3]>,
+}
+
+impl<'a> KernelGrid<'a> {
+    fn new(l: &'a Level, bins: &'a (Vec<u32>, Vec<u32>), samples: &[Sample]) -> Self {
+        let pos = bins
+            .1
+            .par_iter()
+            .map(|&si| samples[si as usize].p)
+            .collect();
+        KernelGrid {
+            l,
+            start: &bins.0,
+            pos,
+        }
+    }
+
+    /// Sample count around `p` weighted by the biweight kernel of radius
+    /// `a` (unit coordinates). Cells and their samples are visited in a
+    /// fixed order: the same bits for any thread count, and the same bits
+    /// as the plain sum through the bins.
+    fn density(&self, a: f64, p: &[f64; 3]) -> f64 {
+        let l = self.l;
+        let res = l.res as f64;
+        let a2 = a * a;
+        let lo: [i64; 3] = std::array::from_fn(|k| ((p[k] - a) * res).floor() as i64);
+        let hi: [i64; 3] = std::array::from_fn(|k| ((p[k] + a) * res).floor() as i64);
+        let mut acc = 0.0;
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    let cn = l.get(x, y, z);
+                    if cn == NONE {
+                        continue;
+                    }
+                    let cn = cn as usize;
+                    let range = self.start[cn] as usize..self.start[cn + 1] as usize;
+                    for q in &self.pos[range] {
+                        let d2 =
+                            (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
+                        // Branch-free: beyond the radius t = 0 adds +0 (the
+                        // same bits as skipping the sample).
+                        let t = (1.0 - d2 / a2).max(0.0);
                         acc += t * t;
                     }
                 }
             }
         }
+        acc
     }
-    acc
 }
 
 type Verts = Vec<(u64, [f64; 3])>;
@@ -1988,6 +2156,75 @@ mod tests {
             .sum()
     }
 
+    /// Differential test of the vertex density against brute force: the
+    /// binned kernel sum equals the biweight sum over every sample, at
+    /// points on, near and away from the samples.
+    #[test]
+    fn kernel_density_equals_the_brute_force_sum() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let d = 6;
+        let res = 1u32 << d;
+        // A curved, noisy sheet in the middle of the box plus a clump.
+        let mut samples: Vec<Sample> = (0..3000)
+            .map(|i| {
+                let (u, v) = (0.3 + 0.4 * rnd(), 0.3 + 0.4 * rnd());
+                let z = if i % 10 == 0 {
+                    0.6 + 0.01 * rnd()
+                } else {
+                    0.5 + 0.1 * (6.0 * u).sin() * v + 0.004 * (rnd() - 0.5)
+                };
+                Sample {
+                    p: [u, v, z],
+                    n: [0.0, 0.0, 1.0],
+                    w: 1.0,
+                    lvl: 0,
+                }
+            })
+            .collect();
+        samples.sort_by_key(|s| morton(cell_of(&s.p, res).0));
+        let seeds: Vec<[u32; 3]> = samples.iter().map(|s| cell_of(&s.p, res).0).collect();
+        let level = build_level(d, &dilate(res, &seeds), false);
+        let bins = bin_samples(&level, &samples);
+        let grid = KernelGrid::new(&level, &bins, &samples);
+        let a = DENSITY_RADIUS / res as f64;
+        let brute = |p: &[f64; 3]| -> f64 {
+            samples
+                .iter()
+                .map(|s| {
+                    let d2: f64 = (0..3).map(|k| (s.p[k] - p[k]).powi(2)).sum();
+                    let t = (1.0 - d2 / (a * a)).max(0.0);
+                    t * t
+                })
+                .sum()
+        };
+        let mut nonzero = 0;
+        for i in 0..400 {
+            let s = &samples[(i * 7) % samples.len()];
+            // Offsets up to 2 kernel radii: inside, at and beyond the support.
+            let off: [f64; 3] = std::array::from_fn(|_| (rnd() - 0.5) * 4.0 * a);
+            let p: [f64; 3] =
+                std::array::from_fn(|k| s.p[k] + if i % 4 == 0 { 0.0 } else { off[k] });
+            let (got, want) = (grid.density(a, &p), brute(&p));
+            assert!(
+                (got - want).abs() <= 1e-12 * want.max(1.0),
+                "at {p:?}: binned {got} vs brute force {want}"
+            );
+            if want > 0.0 {
+                nonzero += 1;
+            }
+        }
+        assert!(
+            nonzero > 200,
+            "too few points inside the support: {nonzero}"
+        );
+    }
+
     #[test]
     fn closed_sphere_area_within_one_percent_and_watertight() {
         let r = 1.5;
@@ -2213,10 +2450,79 @@ mod tests {
     }
 
     #[test]
+    fn noise_estimate_follows_the_noise_and_bounds_the_finer_splat() {
+        // A gently curved sheet with gaussian noise σ along z (Box-Muller
+        // from a fixed LCG): the estimate is within 20 % of σ, and with
+        // noise the size of the spacing no sample goes finer.
+        let sheet = |n: usize, sigma: f64| -> Vec<Point3<f64>> {
+            let mut st = 11u64;
+            let mut next = || {
+                st = st
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((st >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+            };
+            (0..n)
+                .map(|_| {
+                    let (x, y) = (4.0 * next() - 2.0, 4.0 * next() - 2.0);
+                    let g =
+                        (-2.0 * next().ln()).sqrt() * (2.0 * std::f64::consts::PI * next()).cos();
+                    Point3::new(x, y, 0.1 * x * x + sigma * g)
+                })
+                .collect()
+        };
+        let spacing = 4.0 / (20_000f64).sqrt();
+        for sigma in [0.3 * spacing, 1.5 * spacing] {
+            let pts = sheet(20_000, sigma);
+            let oc = estimate_normals(&pts, &NormalOptions::default()).unwrap();
+            let m = reconstruct(
+                &oc,
+                &PoissonOptions {
+                    depth: 7,
+                    fine_coherence: 0.999,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            // Noise above the spacing is underestimated (the 20 nearest
+            // samples span little more than the noise): 0.64 at 1.5 s.
+            let r = m.report.noise / sigma;
+            let ok = if sigma < spacing { 0.8..1.2 } else { 0.5..1.2 };
+            assert!(ok.contains(&r), "σ {sigma}: estimate {}", m.report.noise);
+            let sp = &m.report.splat_samples;
+            let first = sp.iter().position(|&c| c > 0).unwrap();
+            let finer: usize = sp[first + 1..].iter().sum();
+            if sigma > spacing {
+                assert_eq!(finer, 0, "splat levels {sp:?}");
+            }
+        }
+        // Without the bound the noisy sheet's normals do go finer.
+        let pts = sheet(20_000, 1.5 * spacing);
+        let oc = estimate_normals(&pts, &NormalOptions::default()).unwrap();
+        let m = reconstruct(
+            &oc,
+            &PoissonOptions {
+                depth: 7,
+                fine_coherence: 0.999,
+                noise_cells: 0.0,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let sp = &m.report.splat_samples;
+        let first = sp.iter().position(|&c| c > 0).unwrap();
+        assert!(sp[first + 1..].iter().sum::<usize>() > 0, "{sp:?}");
+    }
+
+    #[test]
     fn options_are_validated() {
         let bad = [
             PoissonOptions {
                 fine_coherence: 1.5,
+                ..Default::default()
+            },
+            PoissonOptions {
+                noise_cells: -1.0,
                 ..Default::default()
             },
             PoissonOptions {
