@@ -97,6 +97,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 if let Some(b) = get("--split").and_then(|s| s.parse().ok()) {
                     ao.split_ratio = b;
                 }
+                if let Some(b) = get("--resplit").and_then(|s| s.parse().ok()) {
+                    ao.resplit_angle = b;
+                }
                 if give_up {
                     ao.up = Some(plant.truth.frame.up);
                 }

@@ -37,6 +37,25 @@ fn score(p: &SynthPlant, s: &Segmentation) -> (f64, f64) {
     (adjusted_rand_index(&t, &q), ok as f64 / t.len() as f64)
 }
 
+/// Segments `p` with its true up axis (as the cleaner provides it from the
+/// ground), checks the result's consistency, prints and returns
+/// (ARI over plant points, organ accuracy).
+fn segment_and_score(p: &SynthPlant, label: &str) -> (f64, f64) {
+    let opts = AutoOptions {
+        up: Some(p.truth.frame.up),
+        ..Default::default()
+    };
+    let s = segment(&p.cloud, &opts).unwrap();
+    check_consistency(&s, p.cloud.len());
+    let (ari, organ) = score(p, &s);
+    eprintln!(
+        "{label}: ARI {ari:.3} organ {organ:.3} leaves {} / {}",
+        s.leaf_count(),
+        p.truth.leaf_count
+    );
+    (ari, organ)
+}
+
 fn check_consistency(s: &Segmentation, n: usize) {
     assert_eq!(s.method, "auto");
     assert_eq!(s.organ.len(), n);
@@ -74,18 +93,7 @@ fn accuracy_per_species_with_known_up() {
     ];
     for (sp, stage, min_ari, min_organ) in cases {
         let p = plant(sp, stage, 1, None);
-        let opts = AutoOptions {
-            up: Some(p.truth.frame.up),
-            ..Default::default()
-        };
-        let s = segment(&p.cloud, &opts).unwrap();
-        check_consistency(&s, p.cloud.len());
-        let (ari, organ) = score(&p, &s);
-        eprintln!(
-            "{sp} {stage}: ARI {ari:.3} organ {organ:.3} leaves {} / {}",
-            s.leaf_count(),
-            p.truth.leaf_count
-        );
+        let (ari, organ) = segment_and_score(&p, &format!("{sp} {stage}"));
         assert!(ari >= min_ari, "{sp} {stage}: ARI {ari:.3} < {min_ari}");
         assert!(
             organ >= min_organ,
@@ -105,18 +113,7 @@ fn maize_top_leaf_is_not_walked_as_stem() {
     o.ground = false;
     o.holes = 6;
     let p = synth::generate(&o).unwrap();
-    let opts = AutoOptions {
-        up: Some(p.truth.frame.up),
-        ..Default::default()
-    };
-    let s = segment(&p.cloud, &opts).unwrap();
-    check_consistency(&s, p.cloud.len());
-    let (ari, organ) = score(&p, &s);
-    eprintln!(
-        "maize 0.3 seed 2: ARI {ari:.3} organ {organ:.3} leaves {} / {}",
-        s.leaf_count(),
-        p.truth.leaf_count
-    );
+    let (ari, organ) = segment_and_score(&p, "maize 0.3 seed 2");
     assert!(organ >= 0.97, "organ accuracy {organ:.3}");
     assert!(ari >= 0.95, "ARI {ari:.3}");
 }

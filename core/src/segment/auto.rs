@@ -26,10 +26,15 @@
 //!    leaf; a wide tail of the stem chain is the top leaf. The stem diameter
 //!    is estimated from the slices near the base; the thin leading part of a
 //!    leaf branch is its petiole (organ stem).
-//! 8. **Stipule and apex**: the blade's first slice centre, and the blade
+//! 8. **Apex re-split**: the leaves at the stem's apex (where a rosette's
+//!    young leaves stay nested and fused) are decomposed again from their
+//!    own base, over edge costs that add the angle between the end normals
+//!    ([`AutoOptions::resplit_angle`]).
+//! 9. **Stipule and apex**: the blade's first slice centre, and the blade
 //!    point geodesically farthest from it.
 
 mod graph;
+mod resplit;
 mod skeleton;
 
 use std::collections::{BTreeMap, HashMap};
@@ -71,6 +76,10 @@ pub struct AutoOptions {
     /// fragments and join their best-connected neighbour. Default 0.1
     /// (the smallest true leaf of the synthetic set is 17 % of the median).
     pub min_leaf_fraction: f64,
+    /// Weight λ of the normal-angle edge cost (`length + λ·s·angle`, per
+    /// radian) used to re-split fused leaf clusters; 0 disables the
+    /// re-split. Default 2.
+    pub resplit_angle: f64,
 }
 
 impl Default for AutoOptions {
@@ -85,6 +94,7 @@ impl Default for AutoOptions {
             split_ratio: 4.0,
             apex_max: 3.0,
             min_leaf_fraction: 0.1,
+            resplit_angle: 2.0,
         }
     }
 }
@@ -141,6 +151,12 @@ impl AutoOptions {
             return Err(Error::option(
                 "min_leaf_fraction",
                 format!("must be in [0, 1], got {}", self.min_leaf_fraction),
+            ));
+        }
+        if !(self.resplit_angle.is_finite() && (0.0..=1000.0).contains(&self.resplit_angle)) {
+            return Err(Error::option(
+                "resplit_angle",
+                format!("must be in [0, 1000], got {}", self.resplit_angle),
             ));
         }
         if self.min_branch_points > 1_000_000 {
@@ -555,6 +571,7 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
     // 2. Surface graph.
     let kg = graph::knn_graph(&wp, opts.neighbors);
     let spacing = kg.spacing;
+    let normals = kg.normals;
     if !(spacing.is_finite() && spacing > 0.0) {
         return Err(Error::InvalidInput(
             "auto segmentation: degenerate point spacing".into(),
@@ -948,24 +965,8 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
     // compared with the width where they part (leaves fused at their bases:
     // the top of a stem, a maize whorl, a rosette centre); short children
     // (margin lobes, the sides of a notch) stay with their leaf.
-    let mut sub_points: HashMap<u32, u64> = HashMap::new();
-    for &sg in tree.alive.iter().rev() {
-        let own: u64 = slices_of(sg).iter().map(|s| s.count as u64).sum();
-        let kids: u64 = tree.children[sg as usize]
-            .iter()
-            .map(|k| sub_points.get(k).copied().unwrap_or(0))
-            .sum();
-        sub_points.insert(sg, own + kids);
-    }
-    let subtree = |r: u32| -> Vec<u32> {
-        let mut out = Vec::new();
-        let mut stack = vec![r];
-        while let Some(s) = stack.pop() {
-            out.push(s);
-            stack.extend(tree.children[s as usize].iter().copied());
-        }
-        out
-    };
+    let sub_points = tree.subtree_points(|sg| slices_of(sg).iter().map(|s| s.count as u64).sum());
+    let subtree = |r: u32| tree.subtree(r);
     let significant = |c: u32| -> bool {
         let len = tree.sub_end[c as usize] - tree.g_start[c as usize];
         let p = tree.parent[c as usize];
@@ -1246,9 +1247,73 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         }
         next as usize
     };
+    // Fused leaf clusters at the stem's apex: each decomposed again from
+    // its own base with the normal-angle edge cost (see `resplit`).
+    let n_leaves = if opts.resplit_angle > 0.0 && n_leaves > 0 {
+        let mut sizes = vec![0usize; n_leaves + 1];
+        for &l in &w_leaf {
+            sizes[l as usize] += 1;
+        }
+        let mut s: Vec<usize> = sizes[1..].to_vec();
+        s.sort_unstable();
+        let median = s[s.len() / 2];
+        let params = resplit::Params {
+            delta,
+            l_min,
+            p_min: opts.min_branch_points as u32,
+            split_ratio: opts.split_ratio,
+            weight: opts.resplit_angle * spacing,
+            min_part: ((resplit::MIN_PART * median as f64) as usize)
+                .max(2 * opts.min_branch_points),
+        };
+        // Candidates: the leaves at the stem's apex (the leaf subtrees
+        // leaving the chain's last branch, and the top leaf past the stem's
+        // end), where a rosette's young leaves stay nested and fused. Not
+        // the others: there the split also parts single leaves (chilli,
+        // maize, cauliflower; docs/segmentation.md).
+        let apex_root: std::collections::HashSet<u32> = leaf_roots
+            .iter()
+            .copied()
+            .filter(|&r| tree.parent[r as usize] == last)
+            .collect();
+        let mut votes = vec![(0usize, 0usize); n_leaves + 1];
+        for (i, &wl) in w_leaf.iter().enumerate() {
+            let l = wl as usize;
+            let sg = sk.seg_of[i];
+            if l == 0 || sg == NONE {
+                continue;
+            }
+            let r = tree.rep[sg as usize];
+            let at_apex = r == last
+                || leaf_of_branch
+                    .get(&r)
+                    .is_some_and(|&(ri, _)| apex_root.contains(&leaf_roots[ri as usize]));
+            votes[l].1 += 1;
+            votes[l].0 += usize::from(at_apex);
+        }
+        let candidate: Vec<bool> = votes.iter().map(|&(a, t)| t > 0 && 2 * a > t).collect();
+        let n = resplit::resplit(
+            &wp,
+            &g_graph,
+            &normals,
+            &g,
+            &mut w_leaf,
+            &candidate,
+            &params,
+        );
+        if n > n_leaves {
+            notes.push(format!(
+                "fused leaves at the apex re-split: {} more leaves",
+                n - n_leaves
+            ));
+        }
+        n
+    } else {
+        n_leaves
+    };
     lap("label", &mut timings);
 
-    // 8. Stipule and apex per leaf.
+    // 9. Stipule and apex per leaf.
     let mut leaves = Vec::with_capacity(n_leaves);
     let mut per_leaf: Vec<Vec<u32>> = vec![Vec::new(); n_leaves];
     for i in 0..m {

@@ -187,6 +187,9 @@ pub struct KnnGraph {
     /// Typical point spacing (square root of the area per point, from the
     /// median distance to the k-th neighbour).
     pub spacing: f64,
+    /// Unit normal of every point's kNN neighbourhood (smallest PCA axis,
+    /// unsigned).
+    pub normals: Vec<Vector3<f64>>,
 }
 
 /// kNN graph over the working points, with edges longer than a cap removed
@@ -268,7 +271,12 @@ pub fn knn_graph(points: &[Point3<f64>], k: usize) -> KnnGraph {
         }
     }
     let graph = Graph::from_edges(points.len(), edges);
-    KnnGraph { graph, spacing }
+    let normals = rows.iter().map(|r| r.normal).collect();
+    KnnGraph {
+        graph,
+        spacing,
+        normals,
+    }
 }
 
 /// Union–find with path halving.

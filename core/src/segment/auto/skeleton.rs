@@ -226,6 +226,32 @@ pub struct Tree {
     pub sub_end: Vec<f64>,
 }
 
+impl Tree {
+    /// The alive segments of the subtree rooted at `r` (`r` first).
+    pub fn subtree(&self, r: u32) -> Vec<u32> {
+        let mut out = Vec::new();
+        let mut stack = vec![r];
+        while let Some(s) = stack.pop() {
+            out.push(s);
+            stack.extend(self.children[s as usize].iter().copied());
+        }
+        out
+    }
+
+    /// Working points of every alive subtree, given each alive segment's own.
+    pub fn subtree_points(&self, own: impl Fn(u32) -> u64) -> HashMap<u32, u64> {
+        let mut sub: HashMap<u32, u64> = HashMap::new();
+        for &s in self.alive.iter().rev() {
+            let kids: u64 = self.children[s as usize]
+                .iter()
+                .map(|k| sub.get(k).copied().unwrap_or(0))
+                .sum();
+            sub.insert(s, own(s) + kids);
+        }
+        sub
+    }
+}
+
 /// Simplifies the skeleton's tree: absorbs short or small tip branches into
 /// their parent, merges chains, then merges sibling tips that rejoin (the
 /// two sides of a hole).
