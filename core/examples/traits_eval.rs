@@ -8,7 +8,8 @@
 //! ```text
 //! cargo run --release -p plantscan-core --example traits_eval -- \
 //!     [--points 150000] [--seeds 1,2,3] [--stages 0.3,0.8] [--species maize,...]
-//!     [--holes 6] [--no-auto] [--verbose] [--geodesic-midrib]
+//!     [--holes 6] [--no-auto] [--verbose] [--geodesic-midrib] [--no-flat]
+//!     [--ring-fit]
 //! ```
 
 use std::collections::BTreeMap;
@@ -207,6 +208,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut opts = TraitsOptions::default();
     if args.iter().any(|a| a == "--geodesic-midrib") {
         opts.midrib = plantscan_core::traits::Midrib::Geodesic;
+    }
+    if args.iter().any(|a| a == "--no-flat") {
+        opts.flat_midrib = false;
+    }
+    if args.iter().any(|a| a == "--ring-fit") {
+        opts.stem_ring_fit = true;
     }
     println!(
         "synthetic set: {} species × stages {:?} × seeds {:?}, {} points, {} holes, default noise; TraitsOptions::default()",

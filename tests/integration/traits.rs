@@ -149,6 +149,58 @@ fn curled_leaf_length_within_two_percent() {
     }
 }
 
+/// Young lettuce, seed 2 (the evaluation's density): its inner leaves are
+/// broad, cupped, wavy and curled upward — crescents seen from above —
+/// and a midrib through geodesic-slice centroids ran out to one distal
+/// corner (+50…+65 %). The flattened blade's symmetry axis finds the apex.
+#[test]
+fn crescent_lettuce_leaves_follow_the_symmetry_axis() {
+    let mut o = SynthOptions::preset(Species::Lettuce, 0.3).with_seed(2);
+    o.target_points = Some(150_000);
+    o.ground = false;
+    o.holes = 6;
+    let p = synth::generate(&o).unwrap();
+    let organ = organs(&p);
+    let mut input = TraitsInput::new(&p.cloud.positions, &organ, &p.leaf, p.truth.frame.up);
+    input.scale_cm_per_unit = Some(1.0 / p.truth.frame.scale);
+    let errors = |opts: &TraitsOptions| -> Vec<f64> {
+        let t = measure(&input, opts).unwrap();
+        p.truth
+            .leaves
+            .iter()
+            .map(|tl| {
+                let l = t.leaves.iter().find(|l| l.id == tl.id).unwrap();
+                100.0 * (l.length.unwrap() / tl.length - 1.0)
+            })
+            .collect()
+    };
+    let flat = errors(&TraitsOptions::default());
+    let slices = errors(&TraitsOptions {
+        flat_midrib: false,
+        ..TraitsOptions::default()
+    });
+    let mape = |v: &[f64]| v.iter().map(|e| e.abs()).sum::<f64>() / v.len() as f64;
+    let worst = |v: &[f64]| v.iter().fold(0.0f64, |a, e| a.max(e.abs()));
+    eprintln!("flat midrib: {flat:.1?}\nslice midrib: {slices:.1?}");
+    // The corner leaves show without the flattening (the test's premise).
+    assert!(
+        worst(&slices) > 40.0,
+        "slice midrib worst {:.1} %",
+        worst(&slices)
+    );
+    assert!(
+        worst(&flat) < 25.0,
+        "flat midrib worst {:.1} %",
+        worst(&flat)
+    );
+    assert!(
+        mape(&flat) < 0.6 * mape(&slices),
+        "MAPE {:.2} vs {:.2} %",
+        mape(&flat),
+        mape(&slices)
+    );
+}
+
 /// Stem height along a stem whose top leaf's petiole continues the main
 /// chain (young chilli and tomato): the thin-tail cut and the spline
 /// centreline keep the highest attachment at its node. Before them the

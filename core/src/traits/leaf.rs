@@ -3,6 +3,7 @@
 
 use nalgebra::{Point3, Vector2, Vector3};
 
+use super::flat::{aspect, axis_samples, flatten, symmetry_axis};
 use super::graph::{geodesic, Graph};
 use super::stats::{expected_gap, fit_end, median};
 use super::{Midrib, TraitsOptions};
@@ -92,6 +93,8 @@ pub(crate) struct LeafMeasure {
     pub notes: Vec<String>,
     pub spacing: Option<f64>,
     pub sigma: Option<f64>,
+    /// Base for the stem attachment when it differs from `stipule`.
+    pub attach_base: Option<Point3<f64>>,
 }
 
 /// A polyline parametrised by arc length, extended by straight lines
@@ -251,6 +254,9 @@ fn subsample(idx: &[usize], max: usize) -> Vec<usize> {
     (0..max).map(|k| idx[k * idx.len() / max]).collect()
 }
 
+/// Narrowest flattened blade (width / length) whose midrib is its symmetry axis.
+const FLAT_MIN_ASPECT: f64 = 0.25;
+
 /// Smallest fraction of sections whose interior gap reveals a hole.
 const HOLE_GAP_SPACINGS: f64 = 8.0;
 const HOLE_GAP_FRACTION: f64 = 0.15;
@@ -370,104 +376,31 @@ pub(crate) fn measure_leaf(
             }
         }
     }
-    // Refinement: cross-sections perpendicular to the current midrib; the
-    // new midrib runs through their arc-length midpoints (on the midrib of
-    // a symmetric blade whatever its fold, cup, waves or twist).
-    let mut s = project_all(&mid, pts);
-    let mut sigma = 0.0;
-    // Refinement passes that move the midrib to the sections' arc-length
-    // midpoints diverged on the synthetic set (see docs/traits.md), so the
-    // geodesic midrib is kept and the sections only estimate the noise.
-    let passes = 0usize;
-    for _pass in 0..=passes {
-        let (lo, hi) = min_max(&s);
-        let mut order: Vec<usize> = (0..n).collect();
-        order.sort_unstable_by(|&i, &j| s[i].total_cmp(&s[j]));
-        let sorted: Vec<f64> = order.iter().map(|&i| s[i]).collect();
-        // Sections only over the polyline itself (not its extensions).
-        let (lo, hi) = (lo.max(0.0), hi.min(mid.length()));
-        let nr = nb.max(8);
-        let step = (hi - lo) / nr as f64;
-        let thick = (1.5 * step).max(3.0 * h);
-        let mut mids = Vec::with_capacity(nr);
-        let mut cand = Vec::with_capacity(nr);
-        let (mut r2, mut rn) = (0.0, 0usize);
-        for j in 0..nr {
-            let sc = lo + (j as f64 + 0.5) * step;
-            let (m0, t) = (
-                mid.point_at(sc),
-                mid.smooth_tangent(sc, 0.05 * (hi - lo) + 2.0 * h),
-            );
-            let idx = slab(pts, &order, &sorted, sc, thick, &m0, &t);
-            if idx.len() < 8 {
-                continue;
-            }
-            let idx = subsample(&idx, 600);
-            if let Some(sec) = section(pts, &idx, &m0, &t, &ctx.up) {
-                r2 += sec.resid2;
-                rn += sec.resid_n;
-                cand.push((sec.flat_raw, sec.mid, m0));
-            }
-        }
-        // Narrow sections (near a pointed base or tip) centre poorly: the
-        // midrib there is the straight extension of the wider part.
-        let wmax = cand.iter().map(|c| c.0).fold(0.0, f64::max);
-        for (w, m, m0) in cand {
-            // Damped move toward the section midpoint, at most a quarter of
-            // the section width.
-            let d = m - m0;
-            let lim = 0.25 * w;
-            let d = if d.norm() > lim {
-                d * (lim / d.norm())
-            } else {
-                d
-            };
-            if w >= (0.25 * wmax).max(6.0 * h) {
-                mids.push(m0 + d * 0.7);
-            }
-        }
-        if rn > 0 {
-            sigma = (r2 / rn as f64).sqrt();
-        }
-        if _pass == passes {
-            break;
-        }
-        smooth_polyline(&mut mids);
-        match Polyline::new(mids) {
-            Some(p) => {
-                mid = p;
-                s = project_all(&mid, pts);
-            }
-            None => break,
-        }
-    }
-    let nseg = mid.segments();
-    let smin = s.iter().copied().fold(f64::INFINITY, f64::min);
-    let smax = s.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let tip = if opts.end_correction {
-        fit_end(&s, sigma).map_or(smax, |x| x.0)
+    // Broad blades: the midrib is the symmetry axis of the flattened blade
+    // (`flat`); the stem attachment keeps the base found on the midrib
+    // above (see docs/traits.md).
+    let flat_mid = if opts.midrib == Midrib::Stiff && opts.flat_midrib {
+        flat_midrib(pts, &sources, nb, h, opts)
     } else {
-        smax
+        None
     };
-    let neg: Vec<f64> = s.iter().map(|x| -x).collect();
-    let fitted_base = if opts.end_correction {
-        fit_end(&neg, sigma).map_or(smin, |x| -x.0)
-    } else {
-        smin
-    };
-    let mut start = fitted_base;
-    if let Some(c) = base.contact {
-        let (sc, dc) = mid.project_range(&c, 0, 3.min(nseg - 1));
-        let window = (0.2 * gmax).max(5.0 * h);
-        if base.kind != "axis" && sc >= smin - window && sc <= smin + 3.0 * h && dc <= window {
-            start = sc;
-        } else {
-            out.notes.push(format!(
-                "base from the point distribution ({} contact {:.3} units off the midrib)",
-                base.kind, dc
-            ));
+    let first = place_ends(pts, ctx, base, &mid, nb, gmax, h, opts);
+    let (mid, ends) = match flat_mid {
+        Some(f) => {
+            out.attach_base = Some(mid.point_at(first.start));
+            let e = place_ends(pts, ctx, base, &f, nb, gmax, h, opts);
+            (f, e)
         }
-    }
+        None => (mid, first),
+    };
+    let Ends {
+        s,
+        sigma,
+        tip,
+        start,
+        note,
+    } = ends;
+    out.notes.extend(note);
     let length = tip - start;
     if length.is_nan() || length <= 0.0 {
         out.partial = true;
@@ -572,6 +505,133 @@ pub(crate) fn measure_leaf(
     out.holes = holes;
     out.partial = holes > 0 || out.coverage.is_none_or(|c| c < opts.partial_coverage);
     out
+}
+
+/// The midrib of a broad blade from its flattening: the stiff fit of the
+/// samples along its symmetry axis; `None` for narrow blades (width /
+/// length below [`FLAT_MIN_ASPECT`]) or when the flattening fails.
+fn flat_midrib(
+    pts: &[Point3<f64>],
+    sources: &[usize],
+    nb: usize,
+    h: f64,
+    opts: &TraitsOptions,
+) -> Option<Polyline> {
+    let fl = flatten(pts, sources, opts.neighbors)?;
+    let u = symmetry_axis(&fl).filter(|u| aspect(&fl, u) >= FLAT_MIN_ASPECT)?;
+    let mut smp = axis_samples(pts, &fl, &u, nb, 0.9);
+    smooth_polyline(&mut smp);
+    Polyline::new(smp).and_then(|r| stiff_midrib(pts, &r, h))
+}
+
+/// Where a leaf starts and ends on a midrib.
+struct Ends {
+    /// Arc-length coordinate of every point.
+    s: Vec<f64>,
+    /// Noise: RMS distance of section points to their section curves.
+    sigma: f64,
+    /// Arc length of the tip.
+    tip: f64,
+    /// Arc length of the base.
+    start: f64,
+    /// Why the base came from the point distribution, if it did.
+    note: Option<String>,
+}
+
+/// Noise of the points about the surface: RMS distance of the points of
+/// cross-sections perpendicular to `mid` to their section curves.
+fn noise_sigma(
+    pts: &[Point3<f64>],
+    up: &Vector3<f64>,
+    mid: &Polyline,
+    s: &[f64],
+    nb: usize,
+    h: f64,
+) -> f64 {
+    let n = pts.len();
+    let (lo, hi) = min_max(s);
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_unstable_by(|&i, &j| s[i].total_cmp(&s[j]));
+    let sorted: Vec<f64> = order.iter().map(|&i| s[i]).collect();
+    // Sections only over the polyline itself (not its extensions).
+    let (lo, hi) = (lo.max(0.0), hi.min(mid.length()));
+    let nr = nb.max(8);
+    let step = (hi - lo) / nr as f64;
+    let thick = (1.5 * step).max(3.0 * h);
+    let (mut r2, mut rn) = (0.0, 0usize);
+    for j in 0..nr {
+        let sc = lo + (j as f64 + 0.5) * step;
+        let (m0, t) = (
+            mid.point_at(sc),
+            mid.smooth_tangent(sc, 0.05 * (hi - lo) + 2.0 * h),
+        );
+        let idx = slab(pts, &order, &sorted, sc, thick, &m0, &t);
+        if idx.len() < 8 {
+            continue;
+        }
+        let idx = subsample(&idx, 600);
+        if let Some(sec) = section(pts, &idx, &m0, &t, up) {
+            r2 += sec.resid2;
+            rn += sec.resid_n;
+        }
+    }
+    if rn > 0 {
+        (r2 / rn as f64).sqrt()
+    } else {
+        0.0
+    }
+}
+
+/// The ends of the leaf on `mid`: the tip from the order statistics of the
+/// points' arc-length coordinates, the base at the stem contact's
+/// projection when it lies near the start, else from the order statistics.
+#[allow(clippy::too_many_arguments)]
+fn place_ends(
+    pts: &[Point3<f64>],
+    ctx: &LeafContext,
+    base: &BaseRef,
+    mid: &Polyline,
+    nb: usize,
+    gmax: f64,
+    h: f64,
+    opts: &TraitsOptions,
+) -> Ends {
+    let s = project_all(mid, pts);
+    let sigma = noise_sigma(pts, &ctx.up, mid, &s, nb, h);
+    let nseg = mid.segments();
+    let (smin, smax) = min_max(&s);
+    let tip = if opts.end_correction {
+        fit_end(&s, sigma).map_or(smax, |x| x.0)
+    } else {
+        smax
+    };
+    let neg: Vec<f64> = s.iter().map(|x| -x).collect();
+    let fitted_base = if opts.end_correction {
+        fit_end(&neg, sigma).map_or(smin, |x| -x.0)
+    } else {
+        smin
+    };
+    let mut start = fitted_base;
+    let mut note = None;
+    if let Some(c) = base.contact {
+        let (sc, dc) = mid.project_range(&c, 0, 3.min(nseg - 1));
+        let window = (0.2 * gmax).max(5.0 * h);
+        if base.kind != "axis" && sc >= smin - window && sc <= smin + 3.0 * h && dc <= window {
+            start = sc;
+        } else {
+            note = Some(format!(
+                "base from the point distribution ({} contact {:.3} units off the midrib)",
+                base.kind, dc
+            ));
+        }
+    }
+    Ends {
+        s,
+        sigma,
+        tip,
+        start,
+        note,
+    }
 }
 
 /// Largest finite value (NaN for none).
@@ -800,7 +860,9 @@ struct Section {
     /// Largest step between consecutive points across (an interior hole
     /// shows as a long step).
     max_gap: f64,
-    /// The arc-length midpoint of the section curve (3D).
+    /// The arc-length midpoint of the section curve (3D; checked by the
+    /// tests, no longer used by the method).
+    #[cfg_attr(not(test), allow(dead_code))]
     mid: Point3<f64>,
     /// Points.
     m: usize,

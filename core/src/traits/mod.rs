@@ -33,6 +33,7 @@
 //!
 //! Every definition and unit is in `docs/traits.md`.
 
+mod flat;
 mod graph;
 mod leaf;
 mod stats;
@@ -117,6 +118,18 @@ pub struct TraitsOptions {
     pub end_correction: bool,
     /// How the default midrib is drawn. Default [`Midrib::Stiff`].
     pub midrib: Midrib,
+    /// With [`Midrib::Stiff`], the midrib of a broad blade (flattened
+    /// width / length ≥ 0.25) is the blade's reflection-symmetry axis in a
+    /// flattening of its surface (landmark Isomap), not the slice
+    /// centroids. Default true.
+    pub flat_midrib: bool,
+    /// Stem ring centres from a circle fit (Kåsa, in the plane normal to
+    /// up) to each main slice piece instead of its robust centroid: the
+    /// right axis where a thick, sparse stem's slices fall apart into
+    /// arcs. Default false (it puts the stem base right — plant height
+    /// 0.61 → 0.25 % — but the rosettes' top attachments sit above their
+    /// nodes, and their stem height gets worse; docs/traits.md).
+    pub stem_ring_fit: bool,
 }
 
 /// Midrib of the default leaf method (`docs/traits.md`).
@@ -143,6 +156,8 @@ impl Default for TraitsOptions {
             partial_coverage: 0.9,
             end_correction: true,
             midrib: Midrib::Stiff,
+            flat_midrib: true,
+            stem_ring_fit: false,
         }
     }
 }
@@ -450,7 +465,7 @@ pub fn measure(input: &TraitsInput, opts: &TraitsOptions) -> Result<PlantTraits>
         .iter()
         .map(|(m, th)| {
             let sm = stem_model.as_ref()?;
-            let b = m.stipule.or(th.stipule)?;
+            let b = m.attach_base.or(m.stipule).or(th.stipule)?;
             sm.attachment(&b, stem_index.as_ref()?)
         })
         .collect();

@@ -199,6 +199,11 @@ impl StemModel {
                     .fold(Vector3::zeros(), |a, &i| a + pts[i].coords)
                     / keep.len() as f64
             };
+            let c = if opts.stem_ring_fit {
+                ring_centre(pts, &keep, &c, up, 5.0 * (r + h)).unwrap_or(c)
+            } else {
+                c
+            };
             centres.push(c);
             radii.push(r);
         }
@@ -547,5 +552,82 @@ mod tests {
             "{} vs {truth}",
             s.length()
         );
+    }
+}
+
+/// Centre of the circle (Kåsa least squares) through the points `idx`
+/// projected on the plane through `c` normal to `up`, at the height of
+/// `c`: the centre of an arc of a thick, sparse stem (whose slice falls
+/// apart into arcs), where the centroid sits inside the arc. `None` when
+/// the fit is degenerate or its radius exceeds `rmax`.
+fn ring_centre(
+    pts: &[Point3<f64>],
+    idx: &[usize],
+    c: &Vector3<f64>,
+    up: &Vector3<f64>,
+    rmax: f64,
+) -> Option<Vector3<f64>> {
+    if idx.len() < 8 {
+        return None;
+    }
+    let helper = if up.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let e1 = up.cross(&helper).normalize();
+    let e2 = up.cross(&e1);
+    // Solve x² + y² = a x + b y + d in the least-squares sense.
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    let mut rhs = Vector3::zeros();
+    for &i in idx {
+        let d = pts[i].coords - c;
+        let (x, y) = (d.dot(&e1), d.dot(&e2));
+        let row = Vector3::new(x, y, 1.0);
+        m += row * row.transpose();
+        rhs += row * (x * x + y * y);
+    }
+    let sol = m.lu().solve(&rhs)?;
+    let (cx, cy) = (0.5 * sol.x, 0.5 * sol.y);
+    let r2 = sol.z + cx * cx + cy * cy;
+    if !(r2 > 0.0 && r2.is_finite() && r2.sqrt() <= rmax) {
+        return None;
+    }
+    Some(c + e1 * cx + e2 * cy)
+}
+
+#[cfg(test)]
+mod ring_tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn ring_centre_of_an_arc_is_the_axis() {
+        // A 100° arc of a 1.3-radius stem (a sparse thick stem's slice
+        // piece), noise 0.05: the centroid sits ~1 radius off the axis.
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let axis = Vector3::new(2.0, -1.0, 0.0);
+        let idx: Vec<usize> = (0..80).collect();
+        let pts: Vec<Point3<f64>> = idx
+            .iter()
+            .map(|_| {
+                let a: f64 = rng.random_range(0.3..0.3 + 100f64.to_radians());
+                let r = 1.3 + rng.random_range(-0.05..0.05);
+                Point3::new(
+                    axis.x + r * a.cos(),
+                    axis.y + r * a.sin(),
+                    rng.random_range(0.0..0.3),
+                )
+            })
+            .collect();
+        let c = pts.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / pts.len() as f64;
+        let off = |v: &Vector3<f64>| ((v.x - axis.x).powi(2) + (v.y - axis.y).powi(2)).sqrt();
+        assert!(off(&c) > 0.8, "centroid offset {}", off(&c));
+        let f = ring_centre(&pts, &idx, &c, &Vector3::z(), 10.0).unwrap();
+        assert!(off(&f) < 0.1, "ring centre offset {}", off(&f));
+        assert!((f.z - c.z).abs() < 1e-9);
+        // A radius above the bound is refused.
+        assert!(ring_centre(&pts, &idx, &c, &Vector3::z(), 1.0).is_none());
     }
 }
