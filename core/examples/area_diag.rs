@@ -17,7 +17,7 @@
 //! cargo run --release -p plantscan-core --example area_diag -- \
 //!     [--species lettuce] [--seeds 1] [--points 20000] [--holes 0] [--noise 0.05]
 //!     [--curl 1] [--trim 0.5] [--cell 1.0] [--spn 1.5] [--alpha 4]
-//!     [--true-normals] [--levels] [--map SEED:LEAF] [--dump DIR]
+//!     [--gap DEG] [--encr R] [--tilt DEG] [--true-normals] [--levels] [--map SEED:LEAF] [--dump DIR]
 //! ```
 //! `--true-normals` replaces the estimated normals by the exact ones;
 //! `--map` prints a coverage map of one leaf in `(s, t)` (`.` covered, `t`
@@ -26,7 +26,8 @@
 
 use nalgebra::{Point3, Vector3};
 use plantscan_core::mesh::{
-    estimate_normals, reconstruct, trim, NormalOptions, Orientation, PoissonOptions, TrimOptions,
+    enclosed_trim_density, estimate_normals, reconstruct, trim, AreaOptions, NormalOptions,
+    Orientation, PoissonOptions, TrimOptions,
 };
 use plantscan_core::spatial::SpatialIndex;
 use plantscan_core::synth::{self, Species, SynthOptions};
@@ -139,9 +140,20 @@ fn main() {
                 },
             )
             .expect("poisson");
+            let ao = AreaOptions {
+                enclosed_gap_deg: num("--gap", AreaOptions::default().enclosed_gap_deg),
+                enclosed_radius: num("--encr", AreaOptions::default().enclosed_radius),
+                enclosed_max_tilt_deg: num("--tilt", AreaOptions::default().enclosed_max_tilt_deg),
+                trim: TrimOptions {
+                    threshold: thr,
+                    ..Default::default()
+                },
+                ..Default::default()
+            };
+            let density = enclosed_trim_density(&pm.mesh, &pm.density, &pts, pm.report.noise, &ao);
             let (tm, rep) = trim(
                 &pm.mesh,
-                &pm.density,
+                &density,
                 &TrimOptions {
                     threshold: thr,
                     ..Default::default()

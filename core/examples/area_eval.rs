@@ -8,7 +8,7 @@
 //! cargo run --release -p plantscan-core --example area_eval -- \
 //!     [--points 100000] [--seeds 1,2] [--species maize,tomato,...]
 //!     [--holes 4] [--noise 0.05] [--curl 1.0] [--verbose]
-//!     [--spn S] [--alpha A] [--coh C] [--nc N] [--trim T] [--cell C]   (option overrides)
+//!     [--spn S] [--alpha A] [--coh C] [--nc N] [--trim T] [--cell C] [--gap DEG] [--encr R] [--tilt DEG]   (option overrides)
 //! ```
 
 use std::time::Instant;
@@ -62,6 +62,15 @@ fn main() {
     }
     if let Some(v) = get("--trim").and_then(|s| s.parse().ok()) {
         opts.trim.threshold = v;
+    }
+    if let Some(v) = get("--gap").and_then(|s| s.parse().ok()) {
+        opts.enclosed_gap_deg = v;
+    }
+    if let Some(v) = get("--encr").and_then(|s| s.parse().ok()) {
+        opts.enclosed_radius = v;
+    }
+    if let Some(v) = get("--tilt").and_then(|s| s.parse().ok()) {
+        opts.enclosed_max_tilt_deg = v;
     }
     if let Some(v) = get("--cell").and_then(|s| s.parse().ok()) {
         opts.cell_spacing = v;

@@ -18,11 +18,14 @@ use rayon::prelude::*;
 
 use super::normals::{estimate_normals, NormalOptions, Orientation};
 use super::poisson::{reconstruct, PoissonOptions};
-use super::trim::{trim, TrimOptions};
+use super::trim::{enclosed_density, trim, EnclosedOptions, TrimOptions};
 use crate::cloud::Mesh;
 use crate::error::{Error, Result};
 use crate::geometry::Pca;
 use crate::spatial::SpatialIndex;
+
+/// Default of [`AreaOptions::enclosed_gap_deg`].
+pub const ENCLOSED_GAP_DEG: f64 = 150.0;
 
 /// Options of [`leaf_area`] / [`leaf_areas`].
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -50,6 +53,19 @@ pub struct AreaOptions {
     pub alpha: f64,
     /// Keep the trimmed meshes in the result. Default false.
     pub keep_meshes: bool,
+    /// Keep the surface across gaps that the leaf's samples enclose
+    /// (occlusion holes, also where they bite into the margin;
+    /// [`enclosed_density`]): the largest angular gap, in degrees, the
+    /// samples around a vertex may leave in its tangent plane for it to
+    /// count as inside the outline (< 180: a point beyond a convex outline
+    /// sees ≥ 180). 0 = off.
+    pub enclosed_gap_deg: f64,
+    /// Neighbourhood radius of the enclosure test, in radii of the disc
+    /// with the area of the densely sampled surface. Default 1.
+    pub enclosed_radius: f64,
+    /// Largest angle (degrees) between the surface and the samples' plane
+    /// for the enclosure test to keep a vertex. Default 30.
+    pub enclosed_max_tilt_deg: f64,
 }
 
 impl Default for AreaOptions {
@@ -64,6 +80,9 @@ impl Default for AreaOptions {
             disagree: 0.15,
             alpha: 8.0,
             keep_meshes: false,
+            enclosed_gap_deg: ENCLOSED_GAP_DEG,
+            enclosed_radius: 1.0,
+            enclosed_max_tilt_deg: 30.0,
         }
     }
 }
@@ -87,6 +106,17 @@ impl AreaOptions {
         }
         if !(self.alpha.is_finite() && self.alpha > 1.0) {
             return Err(Error::option("alpha", "must be finite and > 1"));
+        }
+        if !(self.enclosed_gap_deg.is_finite() && (0.0..180.0).contains(&self.enclosed_gap_deg)) {
+            return Err(Error::option("enclosed_gap_deg", "must be in [0, 180)"));
+        }
+        if !(self.enclosed_radius.is_finite() && self.enclosed_radius > 0.0) {
+            return Err(Error::option("enclosed_radius", "must be finite and > 0"));
+        }
+        if !(self.enclosed_max_tilt_deg.is_finite()
+            && (0.0..=90.0).contains(&self.enclosed_max_tilt_deg))
+        {
+            return Err(Error::option("enclosed_max_tilt_deg", "must be in [0, 90]"));
         }
         if self.min_points < 4 {
             return Err(Error::option("min_points", "must be at least 4"));
@@ -216,7 +246,8 @@ pub fn leaf_area(
     };
     let pm = reconstruct(&oc, &popt)?;
     out.untrimmed = Some(pm.mesh.area());
-    let (tm, tr) = trim(&pm.mesh, &pm.density, &opts.trim)?;
+    let density = enclosed_trim_density(&pm.mesh, &pm.density, &pts, pm.report.noise, opts);
+    let (tm, tr) = trim(&pm.mesh, &density, &opts.trim)?;
     if tr.area.is_nan() || tr.area <= 0.0 {
         out.reason = Some("no surface left after trimming".into());
         return Ok(out);
@@ -239,6 +270,51 @@ pub fn leaf_area(
         out.mesh = Some(tm);
     }
     Ok(out)
+}
+
+/// The density [`leaf_area`] trims by: `density` with the vertices inside
+/// the sampled outline raised ([`enclosed_density`], radius
+/// `enclosed_radius ×` the radius of the disc with the area of the surface
+/// at or above the trim threshold; samples closer than the larger of an
+/// eighth of it and 3 × `noise` (σ) ignored); `density` itself when
+/// `enclosed_gap_deg` is 0.
+pub fn enclosed_trim_density(
+    mesh: &Mesh,
+    density: &[f64],
+    points: &[Point3<f64>],
+    noise: f64,
+    opts: &AreaOptions,
+) -> Vec<f64> {
+    let thr = opts.trim.threshold;
+    if opts.enclosed_gap_deg <= 0.0 || density.len() != mesh.vertices.positions.len() {
+        return density.to_vec();
+    }
+    let p = &mesh.vertices.positions;
+    let dense: f64 = mesh
+        .faces
+        .iter()
+        .filter(|f| {
+            f.iter()
+                .all(|&v| density.get(v as usize).is_some_and(|&d| d >= thr))
+        })
+        .map(|f| {
+            let (a, b, c) = (p[f[0] as usize], p[f[1] as usize], p[f[2] as usize]);
+            0.5 * (b - a).cross(&(c - a)).norm()
+        })
+        .sum();
+    let radius = opts.enclosed_radius * (dense / std::f64::consts::PI).sqrt();
+    enclosed_density(
+        mesh,
+        density,
+        points,
+        &EnclosedOptions {
+            threshold: thr,
+            radius,
+            max_gap: opts.enclosed_gap_deg.to_radians(),
+            min_cos: opts.enclosed_max_tilt_deg.to_radians().cos(),
+            min_distance: (radius / 8.0).max(if noise.is_finite() { 3.0 * noise } else { 0.0 }),
+        },
+    )
 }
 
 /// [`leaf_area`] for every leaf id ≥ 1 in `leaf` (parallel over leaves),

@@ -13,10 +13,14 @@ pub mod normals;
 pub mod poisson;
 pub mod trim;
 
-pub use area::{leaf_area, leaf_areas, plant_leaf_area, AreaOptions, LeafArea};
+pub use area::{
+    enclosed_trim_density, leaf_area, leaf_areas, plant_leaf_area, AreaOptions, LeafArea,
+};
 pub use normals::{estimate_normals, NormalOptions, Orientation, OrientedCloud};
 pub use poisson::{reconstruct, PoissonMesh, PoissonOptions, PoissonReport};
-pub use trim::{topology, trim, Topology, TrimOptions, TrimReport};
+pub use trim::{
+    enclosed_density, topology, trim, EnclosedOptions, Topology, TrimOptions, TrimReport,
+};
 
 use crate::cloud::{Mesh, PointCloud, Property, PropertyValues};
 

@@ -18,6 +18,7 @@ use nalgebra::Point3;
 
 use crate::cloud::{Mesh, PointCloud, PropertyValues};
 use crate::error::{Error, Result};
+use crate::geometry::Pca;
 
 /// Options of [`trim`].
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -271,6 +272,161 @@ pub fn trim(mesh: &Mesh, density: &[f64], opts: &TrimOptions) -> Result<(Mesh, T
     Ok((out, rep))
 }
 
+/// Options of [`enclosed_density`].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct EnclosedOptions {
+    /// Density threshold of the trim that follows.
+    pub threshold: f64,
+    /// Neighbourhood radius (model units): samples this close to a vertex
+    /// decide whether it is enclosed. Should exceed the largest gap to fill.
+    pub radius: f64,
+    /// A vertex is enclosed when the directions to the samples within
+    /// `radius`, in their tangent plane, leave no angular gap wider than this
+    /// (radians, `(0, π)`): a point outside a convex outline sees a gap
+    /// ≥ π, a point inside a notch bitten into it a gap < π.
+    pub max_gap: f64,
+    /// The surface normal at a vertex must make at most this angle with
+    /// the samples' plane normal (`|cos|` ≥ `min_cos`, `[0, 1]`): the
+    /// surface across a gap continues the sheet, the closure folds away.
+    pub min_cos: f64,
+    /// Samples closer than this to the vertex are ignored in the gap test
+    /// (model units; a few noise σ): noise scatters samples beyond the
+    /// outline, and those must not enclose the surface just outside it.
+    pub min_distance: f64,
+}
+
+/// Per-vertex density for [`trim`] with the low-density vertices that lie
+/// *inside the sampled outline* raised to `2 × threshold`, so the clip keeps
+/// them: gaps in the samples that the surrounding samples enclose
+/// (occlusion holes, including bites into the margin) are kept as surface,
+/// the surface beyond the outline is not. A vertex is tested only when it is
+/// reached from the dense surface through enclosed vertices (breadth-first
+/// over mesh edges) and its surface normal lies within `acos(min_cos)` of
+/// the samples' plane normal, so the closure, which folds away from the
+/// sheet at the outline, is never entered.
+/// Enclosed = the directions from the vertex to the samples within
+/// `radius` (decimated to one per cell of `radius / 8`; those closer than
+/// `min_distance` ignored), projected on the
+/// samples' tangent plane (their PCA plane within `radius / 2`), leave no angular
+/// gap wider than `max_gap`. Returns `density` unchanged when there are no
+/// samples or nothing is enclosed.
+pub fn enclosed_density(
+    mesh: &Mesh,
+    density: &[f64],
+    samples: &[Point3<f64>],
+    opts: &EnclosedOptions,
+) -> Vec<f64> {
+    let pos = &mesh.vertices.positions;
+    let mut out = density.to_vec();
+    let (thr, r) = (opts.threshold, opts.radius);
+    if density.len() != pos.len()
+        || samples.is_empty()
+        || !(r.is_finite() && r > 0.0)
+        || !(opts.max_gap > 0.0 && opts.max_gap < std::f64::consts::PI)
+    {
+        return out;
+    }
+    // Decimated samples: the first of each cell of r / 8.
+    let cell = r / 8.0;
+    let mut seen: std::collections::HashSet<[i64; 3]> = Default::default();
+    let dec: Vec<Point3<f64>> = samples
+        .iter()
+        .filter(|p| p.iter().all(|c| c.is_finite()))
+        .filter(|p| seen.insert(std::array::from_fn(|i| (p[i] / cell).floor() as i64)))
+        .copied()
+        .collect();
+    if dec.len() < 3 {
+        return out;
+    }
+    let index = crate::spatial::SpatialIndex::new(&dec);
+    // Vertex adjacency (CSR).
+    let nv = pos.len();
+    let mut deg = vec![0u32; nv + 1];
+    let mut normal = vec![nalgebra::Vector3::zeros(); nv];
+    for f in &mesh.faces {
+        if f.iter().any(|&v| v as usize >= nv) {
+            return out;
+        }
+        let (a, b, c) = (pos[f[0] as usize], pos[f[1] as usize], pos[f[2] as usize]);
+        let n = (b - a).cross(&(c - a));
+        for &v in f {
+            deg[v as usize + 1] += 2;
+            normal[v as usize] += n;
+        }
+    }
+    for i in 0..nv {
+        deg[i + 1] += deg[i];
+    }
+    let mut adj = vec![0u32; deg[nv] as usize];
+    let mut fill = deg.clone();
+    for f in &mesh.faces {
+        for i in 0..3 {
+            let v = f[i] as usize;
+            for j in [1, 2] {
+                adj[fill[v] as usize] = f[(i + j) % 3];
+                fill[v] += 1;
+            }
+        }
+    }
+    let min_d2 = opts.min_distance.max(0.0).powi(2);
+    let mut near: Vec<Point3<f64>> = Vec::new();
+    let mut angles: Vec<f64> = Vec::new();
+    let mut enclosed = |v: usize| -> bool {
+        let p = pos[v];
+        near.clear();
+        index.for_each_within(&p, r, |nb| near.push(dec[nb.index]));
+        // Tangent plane of the samples (not of the mesh, which bends away
+        // beyond the outline): their PCA plane within r / 2.
+        let Some(pca) = Pca::fit(near.iter().filter(|q| (*q - p).norm() <= 0.5 * r)) else {
+            return false;
+        };
+        let [e1, e2, e3] = pca.axes;
+        // The surface must run along the sheet (the closure beyond the
+        // outline folds away from it).
+        let Some(n) = normal[v].try_normalize(1e-300) else {
+            return false;
+        };
+        if pca.variances[1] <= 0.0 || n.dot(&e3).abs() < opts.min_cos {
+            return false;
+        }
+        angles.clear();
+        for q in &near {
+            let d = q - p;
+            if d.norm_squared() < min_d2 {
+                continue;
+            }
+            let (x, y) = (d.dot(&e1), d.dot(&e2));
+            if x * x + y * y > 1e-24 * r * r {
+                angles.push(y.atan2(x));
+            }
+        }
+        if angles.len() < 3 {
+            return false;
+        }
+        angles.sort_unstable_by(f64::total_cmp);
+        let wrap = angles[0] + std::f64::consts::TAU - angles[angles.len() - 1];
+        let gap = angles.windows(2).map(|w| w[1] - w[0]).fold(wrap, f64::max);
+        gap < opts.max_gap
+    };
+    let mut visited: Vec<bool> = density.iter().map(|&d| d >= thr).collect();
+    let mut queue: std::collections::VecDeque<u32> =
+        (0..nv as u32).filter(|&v| visited[v as usize]).collect();
+    while let Some(v) = queue.pop_front() {
+        for &u in &adj[deg[v as usize] as usize..deg[v as usize + 1] as usize] {
+            let u = u as usize;
+            if visited[u] {
+                continue;
+            }
+            visited[u] = true;
+            if enclosed(u) {
+                out[u] = 2.0 * thr;
+                queue.push_back(u as u32);
+            }
+        }
+    }
+    out
+}
+
 /// Boundary loops: directed edges `a→b` of faces whose reverse is in no
 /// face, chained head to tail. Each loop lists its vertices in the order of
 /// the faces' winding.
@@ -488,6 +644,72 @@ mod tests {
         let (_, r) = trim(&m, &d, &TrimOptions::default()).unwrap();
         assert_eq!(r.components_dropped, 1);
         assert!((r.area - 100.0).abs() < 1e-9);
+    }
+
+    /// A 20 × 20 sheet in a 30 × 30 grid, optionally with a half-disc
+    /// (radius 5) bitten out of its top edge: per-vertex density (1 on the
+    /// sampled sheet, 0 elsewhere) and the samples (0.5 lattice).
+    fn bitten_sheet(bite: bool) -> (Mesh, Vec<f64>, Vec<Point3<f64>>) {
+        let m = grid(30);
+        let inside = |x: f64, y: f64| {
+            (5.0..=25.0).contains(&x)
+                && (5.0..=25.0).contains(&y)
+                && !(bite && (x - 15.0).powi(2) + (y - 25.0).powi(2) < 25.0)
+        };
+        let d = m
+            .vertices
+            .positions
+            .iter()
+            .map(|p| if inside(p.x, p.y) { 1.0 } else { 0.0 })
+            .collect();
+        let mut s = Vec::new();
+        for i in 0..=60 {
+            for j in 0..=60 {
+                let (x, y) = (i as f64 * 0.5, j as f64 * 0.5);
+                if inside(x, y) {
+                    s.push(Point3::new(x, y, 0.0));
+                }
+            }
+        }
+        (m, d, s)
+    }
+
+    #[test]
+    fn enclosed_density_fills_a_bite_not_beyond_the_outline() {
+        let o = EnclosedOptions {
+            threshold: 0.5,
+            radius: (400.0 / std::f64::consts::PI).sqrt(),
+            max_gap: 150f64.to_radians(),
+            min_cos: 30f64.to_radians().cos(),
+            min_distance: 1.0,
+        };
+        let t = TrimOptions::default();
+        // Convex outline: nothing beyond it is kept.
+        let (m, d, s) = bitten_sheet(false);
+        let full = trim(&m, &d, &t).unwrap().1.area;
+        let e = enclosed_density(&m, &d, &s, &o);
+        assert_eq!(e, d, "no vertex outside a convex outline is enclosed");
+        // Bite into the margin (half disc centred on the edge, 39 — the
+        // shallowest kind): 16 of it kept again; the band at its mouth,
+        // where the gap is near 180°, stays open.
+        let (m, d, s) = bitten_sheet(true);
+        let bitten = trim(&m, &d, &t).unwrap().1.area;
+        assert!(full - bitten > 30.0, "{full} {bitten}");
+        let e = enclosed_density(&m, &d, &s, &o);
+        let (tm, r) = trim(&m, &e, &t).unwrap();
+        assert!(
+            r.area - bitten > 0.3 * (full - bitten),
+            "{full} {bitten} {}",
+            r.area
+        );
+        assert!(r.area <= full + 1e-9, "{full} {}", r.area);
+        let topo = topology(&tm.faces);
+        assert_eq!(topo.nonmanifold_edges + topo.misoriented_edges, 0);
+        // Bad input: no samples, NaN samples, mismatched lengths.
+        assert_eq!(enclosed_density(&m, &d, &[], &o), d);
+        let nan = vec![Point3::new(f64::NAN, 0.0, 0.0); 10];
+        assert_eq!(enclosed_density(&m, &d, &nan, &o), d);
+        assert_eq!(enclosed_density(&m, &d[1..], &s, &o), d[1..].to_vec());
     }
 
     #[test]
