@@ -6,7 +6,7 @@
 //! cargo run --release -p plantscan-core --example seg_eval_auto -- \
 //!     [--points 150000] [--seeds 1,2,3] [--stages 0.3,0.8] [--species maize,...]
 //!     [--holes 6] [--frame none|random|yup|small|large] [--clean]
-//!     [--dump DIR]
+//!     [--dump DIR] [--window BINS]
 //! ```
 //!
 //! `--dump DIR` writes `DIR/<species>-<stage>-<seed>.csv` (x, y, z, true
@@ -87,6 +87,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let mut ao = AutoOptions::default();
                 if let Some(b) = get("--bin").and_then(|s| s.parse().ok()) {
                     ao.bin_width = b;
+                }
+                if let Some(b) = get("--window").and_then(|s| s.parse().ok()) {
+                    ao.bin_window = b;
                 }
                 if let Some(b) = get("--apex").and_then(|s| s.parse().ok()) {
                     ao.apex_max = b;

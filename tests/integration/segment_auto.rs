@@ -118,6 +118,46 @@ fn maize_top_leaf_is_not_walked_as_stem() {
     assert!(ari >= 0.95, "ARI {ari:.3}");
 }
 
+/// Raw clouds of 40 k points (a bin is a few random points across): a
+/// sampling gap inside one bin that closes again right after it used to
+/// start two branches that stayed apart to the leaf's tip, over-splitting
+/// leaves (before the bin look-ahead, `bin_window` 0: tomato 0.3 seed 3
+/// ARI 0.807 with 9 of 6 leaves, maize 0.3 seed 1 0.703 with 10 of 6,
+/// chilli 0.8 seed 2 0.516 with 13 of 15; with it 0.998 / 6, 0.978 / 6,
+/// 0.983 / 16).
+#[test]
+fn raw_forty_thousand_points_keep_their_leaves_whole() {
+    for (sp, stage, seed, exact) in [
+        (Species::Tomato, 0.3, 3, true),
+        (Species::Maize, 0.3, 1, true),
+        (Species::Chilli, 0.8, 2, false),
+    ] {
+        let mut o = SynthOptions::preset(sp, stage).with_seed(seed);
+        o.target_points = Some(40_000);
+        o.ground = false;
+        o.holes = 6;
+        let p = synth::generate(&o).unwrap();
+        let opts = AutoOptions {
+            up: Some(p.truth.frame.up),
+            ..Default::default()
+        };
+        let s = segment(&p.cloud, &opts).unwrap();
+        check_consistency(&s, p.cloud.len());
+        let (ari, organ) = score(&p, &s);
+        let label = format!("{sp} {stage} seed {seed}");
+        eprintln!(
+            "{label}: ARI {ari:.3} organ {organ:.3} leaves {} / {}",
+            s.leaf_count(),
+            p.truth.leaf_count
+        );
+        assert!(ari >= 0.95, "{label}: ARI {ari:.3}");
+        assert!(organ >= 0.97, "{label}: organ accuracy {organ:.3}");
+        if exact {
+            assert_eq!(s.leaf_count(), p.truth.leaf_count, "{label}: leaf count");
+        }
+    }
+}
+
 /// The same plant in other frames (rotated + translated + scaled, y-up,
 /// ×0.01, ×100), up axis estimated: the same segmentation quality.
 #[test]

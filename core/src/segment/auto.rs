@@ -61,6 +61,13 @@ pub struct AutoOptions {
     pub neighbors: usize,
     /// Geodesic bin width, in multiples of the working spacing. Default 3.
     pub bin_width: f64,
+    /// Look-ahead of a bin's connected components, in bins: the points of
+    /// one bin are one component when they connect through graph edges up
+    /// to this far past the bin's end, so a sampling gap that closes again
+    /// right away is no branch split (raw scans at 15–80 k points: a bin
+    /// is a few random points across). 0 = the bin's own edges only.
+    /// Default 0.5.
+    pub bin_window: f64,
     /// Shortest branch kept as a leaf candidate, in bins. Default 4.
     pub min_branch_bins: f64,
     /// Smallest branch kept, in working points. Default 25.
@@ -89,6 +96,7 @@ impl Default for AutoOptions {
             max_working_points: 60_000,
             neighbors: 10,
             bin_width: 3.0,
+            bin_window: 0.5,
             min_branch_bins: 4.0,
             min_branch_points: 25,
             split_ratio: 4.0,
@@ -127,6 +135,12 @@ impl AutoOptions {
             return Err(Error::option(
                 "bin_width",
                 format!("must be in [0.5, 50] spacings, got {}", self.bin_width),
+            ));
+        }
+        if !(self.bin_window.is_finite() && (0.0..=4.0).contains(&self.bin_window)) {
+            return Err(Error::option(
+                "bin_window",
+                format!("must be in [0, 4] bins, got {}", self.bin_window),
             ));
         }
         if !(self.min_branch_bins.is_finite() && (0.0..=1000.0).contains(&self.min_branch_bins)) {
@@ -627,7 +641,7 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
 
     // 5. Skeleton.
     let delta = opts.bin_width * spacing;
-    let sk = skeleton::build(&wp, &g_graph, &g, &pred, delta);
+    let sk = skeleton::build(&wp, &g_graph, &g, &pred, delta, opts.bin_window);
     parameters.insert("bin_width".into(), delta);
     parameters.insert("raw_branches".into(), sk.parent.len() as f64);
 
@@ -967,23 +981,23 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
     // (margin lobes, the sides of a notch) stay with their leaf.
     let sub_points = tree.subtree_points(|sg| slices_of(sg).iter().map(|s| s.count as u64).sum());
     let subtree = |r: u32| tree.subtree(r);
+    let rule = skeleton::SplitRule {
+        split_ratio: opts.split_ratio,
+        width_floor: stem_d,
+        l_min,
+        min_points: 2 * opts.min_branch_points as u64,
+    };
     let significant = |c: u32| -> bool {
-        let len = tree.sub_end[c as usize] - tree.g_start[c as usize];
-        let p = tree.parent[c as usize];
-        let b0 = slices_of(c).first().map_or(0, |s| s.bin);
-        let w = if p == NONE {
-            0.0
-        } else {
-            slices_of(p)
-                .iter()
-                .rev()
-                .find(|s| s.bin < b0)
-                .or(slices_of(p).last())
-                .map_or(0.0, |s| s.width(delta))
-        };
-        len >= opts.split_ratio * w.max(stem_d)
-            && len >= 2.0 * l_min
-            && sub_points.get(&c).copied().unwrap_or(0) >= 2 * opts.min_branch_points as u64
+        skeleton::significant(
+            &tree,
+            c,
+            slices_of(c).first().map_or(0, |s| s.bin),
+            slices_of(tree.parent[c as usize]),
+            |s| s.bin,
+            |s| s.width(delta),
+            sub_points.get(&c).copied().unwrap_or(0),
+            &rule,
+        )
     };
     // Per leaf root: seed groups (one per final leaf) and loose branches
     // (junctions and short children), assigned to the nearest seed later.

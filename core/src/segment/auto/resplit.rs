@@ -103,7 +103,7 @@ pub fn resplit(
             .collect();
         let wl: &[u32] = w_leaf;
         let (d2, pred2) = dijkstra(&wg, &sources, Some(&|v| wl[v] == id));
-        let sk = skeleton::build(wp, &wg, &d2, &pred2, p.delta);
+        let sk = skeleton::build(wp, &wg, &d2, &pred2, p.delta, 0.0);
         let tree = skeleton::simplify(&sk, p.l_min, p.p_min);
         // Slices per alive branch, by bin.
         let mut sl: HashMap<u32, Vec<SliceSums>> = HashMap::new();
@@ -130,23 +130,23 @@ pub fn resplit(
         let slices_of = |s: u32| sl.get(&s).unwrap_or(&empty);
         let sub_points = tree.subtree_points(|s| slices_of(s).iter().map(|x| x.1 as u64).sum());
         let subtree = |r: u32| tree.subtree(r);
+        let rule = skeleton::SplitRule {
+            split_ratio: p.split_ratio,
+            width_floor: 0.0,
+            l_min: p.l_min,
+            min_points: p.min_part as u64,
+        };
         let significant = |c: u32| -> bool {
-            let len = tree.sub_end[c as usize] - tree.g_start[c as usize];
-            let par = tree.parent[c as usize];
-            let b0 = slices_of(c).first().map_or(0, |s| s.0);
-            let w = if par == NONE {
-                0.0
-            } else {
-                slices_of(par)
-                    .iter()
-                    .rev()
-                    .find(|s| s.0 < b0)
-                    .or(slices_of(par).last())
-                    .map_or(0.0, |s| width(s.1, &s.2, s.3, p.delta))
-            };
-            len >= p.split_ratio * w
-                && len >= 2.0 * p.l_min
-                && sub_points.get(&c).copied().unwrap_or(0) >= p.min_part as u64
+            skeleton::significant(
+                &tree,
+                c,
+                slices_of(c).first().map_or(0, |s| s.0),
+                slices_of(tree.parent[c as usize]),
+                |s| s.0,
+                |s| width(s.1, &s.2, s.3, p.delta),
+                sub_points.get(&c).copied().unwrap_or(0),
+                &rule,
+            )
         };
         let root = tree.rep[0];
         let mut groups: Vec<Vec<u32>> = Vec::new();

@@ -60,6 +60,7 @@ pub fn build(
     g: &[f64],
     pred: &[u32],
     delta: f64,
+    window: f64,
 ) -> Skeleton {
     let n = points.len();
     let bin = |i: usize| (g[i] / delta) as u32;
@@ -67,16 +68,7 @@ pub fn build(
         .filter(|&i| g[i as usize].is_finite())
         .collect();
     order.sort_unstable_by(|&a, &b| g[a as usize].total_cmp(&g[b as usize]).then(a.cmp(&b)));
-    let mut uf = UnionFind::new(n);
-    for &i in &order {
-        let i = i as usize;
-        let bi = bin(i);
-        for (j, _) in graph.neighbors(i) {
-            if j > i && g[j].is_finite() && bin(j) == bi {
-                uf.union(i as u32, j as u32);
-            }
-        }
-    }
+    let comp = bin_components(graph, g, &order, &bin, delta, window);
     let mut seg_of = vec![NONE; n];
     let mut inh = vec![NONE; n];
     let mut parent = vec![NONE];
@@ -108,7 +100,7 @@ pub fn build(
             if inh[p] == NONE {
                 inh[p] = 0;
             }
-            let c = uf.find(p as u32);
+            let c = comp[p];
             let key = (c, inh[p]);
             let gi = *local.entry(key).or_insert_with(|| {
                 groups.push(key);
@@ -206,6 +198,108 @@ pub fn build(
         rejoins,
         bins,
     }
+}
+
+/// Component of every point of `order` (sorted by geodesic distance)
+/// within its bin: the points of bin `b` joined by graph edges among the
+/// points up to `window` bins past the bin's end. With `window` 0 a bin's
+/// components are its own; with 0.5 a gap that closes again within half a
+/// bin is no split (random sampling at a few points across a bin leaves
+/// such gaps all along a leaf). Component ids are unique within a bin only.
+fn bin_components(
+    graph: &Graph,
+    g: &[f64],
+    order: &[u32],
+    bin: &impl Fn(usize) -> u32,
+    delta: f64,
+    window: f64,
+) -> Vec<u32> {
+    let n = g.len();
+    let mut comp = vec![NONE; n];
+    let mut loc = vec![NONE; n];
+    let mut start = 0;
+    while start < order.len() {
+        let b = bin(order[start] as usize);
+        let mut end = start;
+        while end < order.len() && bin(order[end] as usize) == b {
+            end += 1;
+        }
+        let mut wend = end;
+        if window > 0.0 {
+            let lim = (b as f64 + 1.0 + window) * delta;
+            while wend < order.len() && g[order[wend] as usize] < lim {
+                wend += 1;
+            }
+        }
+        let win = &order[start..wend];
+        for (k, &p) in win.iter().enumerate() {
+            loc[p as usize] = k as u32;
+        }
+        let mut uf = UnionFind::new(win.len());
+        for &p in win {
+            let i = p as usize;
+            for (j, _) in graph.neighbors(i) {
+                if j > i && loc[j] != NONE {
+                    uf.union(loc[i], loc[j]);
+                }
+            }
+        }
+        for &p in &order[start..end] {
+            comp[p as usize] = uf.find(loc[p as usize]);
+        }
+        for &p in win {
+            loc[p as usize] = NONE;
+        }
+        start = end;
+    }
+    comp
+}
+
+/// When a child branch counts as a part of its own at its parent's
+/// junction (see [`significant`]).
+pub struct SplitRule {
+    /// The child must be longer than this many times the width where it
+    /// parts from its parent.
+    pub split_ratio: f64,
+    /// Smallest width used for that (the stem diameter, or 0).
+    pub width_floor: f64,
+    /// The child must be at least twice this long (the shortest tip kept).
+    pub l_min: f64,
+    /// Smallest subtree, in working points.
+    pub min_points: u64,
+}
+
+/// Whether child `c` of `tree` is long and big enough to be split off at
+/// its parent's junction: its subtree's geodesic length is at least
+/// `split_ratio` × max(the width of the parent's last slice before the
+/// child's first bin `b0`, `width_floor`) and 2 `l_min`, and it holds at
+/// least `min_points` working points (`points`). `parent` holds the
+/// parent's slices in bin order, read through `bin` and `width`.
+#[allow(clippy::too_many_arguments)]
+pub fn significant<S>(
+    tree: &Tree,
+    c: u32,
+    b0: u32,
+    parent: &[S],
+    bin: impl Fn(&S) -> u32,
+    width: impl Fn(&S) -> f64,
+    points: u64,
+    rule: &SplitRule,
+) -> bool {
+    let len = tree.sub_end[c as usize] - tree.g_start[c as usize];
+    let w = if tree.parent[c as usize] == NONE {
+        0.0
+    } else {
+        parent
+            .iter()
+            .rev()
+            .find(|s| bin(s) < b0)
+            .or(parent.last())
+            .map_or(0.0, width)
+    };
+    len >= rule.split_ratio * w.max(rule.width_floor)
+        && len >= 2.0 * rule.l_min
+        && points >= rule.min_points
 }
 
 /// The simplified segment tree: segments merged into representatives.
@@ -393,5 +487,79 @@ fn finish(sk: &Skeleton, uf: &mut UnionFind) -> Tree {
         tips,
         g_start,
         sub_end,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Bin 0 holds two pairs of points with no edge between them; one pair
+    /// is joined through a point 0.2 bins past the bin (a sampling gap that
+    /// closes at once), the other only 0.8 bins past it.
+    fn gap_case() -> (Graph, Vec<f64>, Vec<u32>) {
+        // 0, 1: bin 0, joined by 2 (g 1.2); 3, 4: bin 0, joined by 5 (g 1.8).
+        let g: Vec<f64> = vec![0.5, 0.6, 1.2, 0.5, 0.6, 1.8];
+        let edges = vec![(0, 2, 1.0), (1, 2, 1.0), (3, 5, 1.0), (4, 5, 1.0)];
+        let graph = Graph::from_edges(g.len(), edges);
+        let mut order: Vec<u32> = (0..g.len() as u32).collect();
+        order.sort_by(|&a, &b| g[a as usize].total_cmp(&g[b as usize]).then(a.cmp(&b)));
+        (graph, g, order)
+    }
+
+    #[test]
+    fn a_gap_that_closes_within_the_window_is_no_split() {
+        let (graph, g, order) = gap_case();
+        let bin = |i: usize| g[i] as u32;
+        let c0 = bin_components(&graph, &g, &order, &bin, 1.0, 0.0);
+        assert_ne!(c0[0], c0[1]);
+        assert_ne!(c0[3], c0[4]);
+        let c = bin_components(&graph, &g, &order, &bin, 1.0, 0.5);
+        assert_eq!(c[0], c[1], "joined 0.2 bins past the bin");
+        assert_ne!(c[3], c[4], "joined only 0.8 bins past the bin");
+        assert_ne!(c[0], c[3]);
+        let c = bin_components(&graph, &g, &order, &bin, 1.0, 1.0);
+        assert_eq!(c[3], c[4]);
+    }
+
+    #[test]
+    fn the_window_removes_the_transient_branches() {
+        let (graph, g, _) = gap_case();
+        let points: Vec<Point3<f64>> = g.iter().map(|&x| Point3::new(x, 0.0, 0.0)).collect();
+        // Shortest-path predecessors: bin-0 points are sources.
+        let pred = vec![NONE, NONE, 0, NONE, NONE, 3];
+        // Without the window bin 0 holds four components of the root: four
+        // child branches; with it, three (0+1, 3, 4).
+        assert_eq!(build(&points, &graph, &g, &pred, 1.0, 0.0).parent.len(), 5);
+        assert_eq!(build(&points, &graph, &g, &pred, 1.0, 0.5).parent.len(), 4);
+    }
+
+    #[test]
+    fn significance_uses_the_parting_width_and_the_floor() {
+        // Root 0 with children 1 (long) and 2 (short).
+        let tree = Tree {
+            rep: vec![0, 1, 2],
+            alive: vec![0, 1, 2],
+            children: vec![vec![1, 2], vec![], vec![]],
+            parent: vec![NONE, 0, 0],
+            tips: vec![2, 1, 1],
+            g_start: vec![0.0, 10.0, 10.0],
+            sub_end: vec![30.0, 30.0, 13.0],
+        };
+        // Parent slices (bin, width): the last one before bin 10 is 2.0.
+        let parent = [(8u32, 1.0), (9, 2.0), (12, 9.0)];
+        let rule = |floor: f64| SplitRule {
+            split_ratio: 4.0,
+            width_floor: floor,
+            l_min: 1.0,
+            min_points: 50,
+        };
+        let sig = |c: u32, floor: f64, pts: u64| {
+            significant(&tree, c, 10, &parent, |s| s.0, |s| s.1, pts, &rule(floor))
+        };
+        assert!(sig(1, 0.0, 50)); // 20 >= 4 x 2
+        assert!(!sig(1, 6.0, 50)); // 20 < 4 x 6 (floor)
+        assert!(!sig(1, 0.0, 49)); // too few points
+        assert!(!sig(2, 0.0, 50)); // 3 < 4 x 2
     }
 }
