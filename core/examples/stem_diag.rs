@@ -1,6 +1,6 @@
 //! Dev diagnostic (not a test): per plant, the measured stem base and each
 //! leaf's measured attachment height against the truth, TRUE labels.
-//! `cargo run --release -p plantscan-core --example stem_diag -- lettuce 0.8 3`
+//! `cargo run --release -p plantscan-core --example stem_diag -- lettuce 0.8 3 [--ring-fit] [--no-follow-blade]`
 use nalgebra::Point3;
 use plantscan_core::segment::{ORGAN_LEAF, ORGAN_NONE, ORGAN_STEM};
 use plantscan_core::synth::{self, Species, SynthOptions};
@@ -28,7 +28,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let mut input = TraitsInput::new(&plant.cloud.positions, &organ, &plant.leaf, truth.frame.up);
     input.scale_cm_per_unit = Some(1.0 / truth.frame.scale);
-    let tr = measure(&input, &TraitsOptions::default())?;
+    let mut topts = TraitsOptions::default();
+    topts.stem_ring_fit = a.iter().any(|x| x == "--ring-fit");
+    topts.attach_follow_blade = !a.iter().any(|x| x == "--no-follow-blade");
+    let tr = measure(&input, &topts)?;
     let st = &truth.stem;
     {
         // Stem-organ points near the base (cm): height histogram of the lowest 2 cm.
