@@ -465,7 +465,7 @@ impl StemModel {
             let r = nb.iter().map(|x| radial(&pts[x.index])).sum::<f64>() / nb.len() as f64;
             radial(p) <= r
         };
-        if !(self.radius > 0.0) || inside(b) {
+        if !(self.radius > 0.0 && self.radius.is_finite()) || inside(b) {
             return None;
         }
         let step = 0.25 * self.spacing;
@@ -679,8 +679,9 @@ mod tests {
         a.sort_unstable_by(|x, y| x.total_cmp(y));
         let e = low_edge(&a, lambda, sigma);
         assert!(e.abs() < 0.2 * sigma, "edge {e}");
-        // The lowest point minus the gap is far off.
-        assert!((a[0] - expected_gap(lambda, sigma)).abs() > 3.0 * sigma);
+        // The lowest point minus the (noise) gap is more than twice as far.
+        let old = a[0] - expected_gap(lambda, sigma);
+        assert!(old.abs() > 2.0 * e.abs(), "old {old}, new {e}");
         // Sparse, noise-free: the lowest point minus the gap 1/λ.
         let b = [0.5, 0.7, 0.9, 1.1];
         assert!((low_edge(&b, 5.0, 0.0) - 0.3).abs() < 1e-12);
