@@ -6,10 +6,14 @@
 //! ```text
 //! cargo run --release -p plantscan-core --example seg_eval            # the table
 //! cargo run --release -p plantscan-core --example seg_eval -- --study # + rule study
+//! cargo run --release -p plantscan-core --example seg_eval -- --points 150000 --holes 6
 //! ```
 //!
 //! Plants: 5 species × stages 0.3 and 0.8 × seeds 1–3, synthetic preset
 //! defaults (10 points/cm², noise σ = 0.05 cm), no ground (a cleaned plant).
+//! `--points N --holes H` give the table on the set of `seg_eval_auto`
+//! (N points per plant, H occlusion holes), so the thesis baseline stands
+//! beside `auto` on the same plants.
 //! `--study` adds two harder variants (3× denser; 2× noisier) and compares
 //! the candidate automatic-radius and automatic-eps rules.
 
@@ -92,15 +96,35 @@ fn evaluate(p: &synth::SynthPlant) -> Vec<f64> {
     ]
 }
 
-fn plant(sp: Species, stage: f64, seed: u64, density: f64, noise: f64) -> synth::SynthPlant {
+/// What the plants of a run differ in from the preset.
+#[derive(Clone, Copy, Default)]
+struct Set {
+    /// Points per plant (`SynthOptions::target_points`); preset density if `None`.
+    points: Option<usize>,
+    /// Occlusion holes; the preset's if `None`.
+    holes: Option<usize>,
+}
+
+fn plant(
+    sp: Species,
+    stage: f64,
+    seed: u64,
+    density: f64,
+    noise: f64,
+    set: Set,
+) -> synth::SynthPlant {
     let mut o = SynthOptions::preset(sp, stage).with_seed(seed);
     o.ground = false;
     o.density = density;
     o.noise = noise;
+    o.target_points = set.points;
+    if let Some(h) = set.holes {
+        o.holes = h;
+    }
     synth::generate(&o).unwrap()
 }
 
-fn table() {
+fn table(set: Set) {
     println!(
         "| species | plants | points (mean) | {} |",
         METHODS.join(" | ")
@@ -112,7 +136,7 @@ fn table() {
         let mut npts = Vec::new();
         for stage in [0.3, 0.8] {
             for seed in 1..=3 {
-                let p = plant(sp, stage, seed, 10.0, 0.05);
+                let p = plant(sp, stage, seed, 10.0, 0.05, set);
                 npts.push(p.cloud.len() as f64);
                 for (m, a) in evaluate(&p).into_iter().enumerate() {
                     per[m].push(a);
@@ -164,7 +188,7 @@ fn study() {
         for sp in SPECIES {
             for stage in [0.3, 0.8] {
                 for seed in 1..=3 {
-                    let p = plant(sp, stage, seed, density, noise);
+                    let p = plant(sp, stage, seed, density, noise, Set::default());
                     let pts = &p.cloud.positions;
                     let truth = truth_labels(&p.organ, &p.leaf);
                     let index = SpatialIndex::new(pts);
@@ -285,7 +309,15 @@ fn study() {
 }
 
 fn main() {
-    table();
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let get = |name: &str| -> Option<usize> {
+        let i = args.iter().position(|a| a == name)?;
+        args.get(i + 1)?.parse().ok()
+    };
+    table(Set {
+        points: get("--points"),
+        holes: get("--holes"),
+    });
     if std::env::args().any(|a| a == "--study") {
         study();
     }
