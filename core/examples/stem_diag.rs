@@ -28,9 +28,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let mut input = TraitsInput::new(&plant.cloud.positions, &organ, &plant.leaf, truth.frame.up);
     input.scale_cm_per_unit = Some(1.0 / truth.frame.scale);
-    let mut topts = TraitsOptions::default();
-    topts.stem_ring_fit = a.iter().any(|x| x == "--ring-fit");
-    topts.attach_follow_blade = !a.iter().any(|x| x == "--no-follow-blade");
+    let topts = TraitsOptions {
+        stem_ring_fit: a.iter().any(|x| x == "--ring-fit"),
+        attach_follow_blade: !a.iter().any(|x| x == "--no-follow-blade"),
+        ..Default::default()
+    };
     let tr = measure(&input, &topts)?;
     let st = &truth.stem;
     {
