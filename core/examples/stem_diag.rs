@@ -1,6 +1,6 @@
 //! Dev diagnostic (not a test): per plant, the measured stem base and each
 //! leaf's measured attachment height against the truth, TRUE labels.
-//! `cargo run --release -p plantscan-core --example stem_diag -- lettuce 0.8 3 [--ring-fit] [--no-follow-blade]`
+//! `cargo run --release -p plantscan-core --example stem_diag -- lettuce 0.8 3 [--ring-fit]`
 use nalgebra::Point3;
 use plantscan_core::segment::{ORGAN_LEAF, ORGAN_NONE, ORGAN_STEM};
 use plantscan_core::synth::{self, Species, SynthOptions};
@@ -30,7 +30,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     input.scale_cm_per_unit = Some(1.0 / truth.frame.scale);
     let topts = TraitsOptions {
         stem_ring_fit: a.iter().any(|x| x == "--ring-fit"),
-        attach_follow_blade: !a.iter().any(|x| x == "--no-follow-blade"),
         ..Default::default()
     };
     let tr = measure(&input, &topts)?;
