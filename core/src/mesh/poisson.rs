@@ -275,6 +275,25 @@ impl Level {
     fn get(&self, x: i64, y: i64, z: i64) -> u32 {
         self.idx.get(x, y, z)
     }
+
+    /// Calls `f` with every occupied cell of this level that the box of
+    /// half-width `r` around `p` (unit coordinates) touches, in z, y, x
+    /// order (a fixed order: sums over it have the same bits every run).
+    fn for_each_cell_near(&self, p: &[f64; 3], r: f64, mut f: impl FnMut(usize)) {
+        let res = self.res as f64;
+        let lo: [i64; 3] = std::array::from_fn(|k| ((p[k] - r) * res).floor() as i64);
+        let hi: [i64; 3] = std::array::from_fn(|k| ((p[k] + r) * res).floor() as i64);
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    let cn = self.get(x, y, z);
+                    if cn != NONE {
+                        f(cn as usize);
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// 1D element integrals on [0,1] of the hats φ0 = 1−t, φ1 = t.
@@ -1492,7 +1511,6 @@ const NOISE_SAMPLES: usize = 4000;
 fn noise_sigma(l: &Level, bins: &(Vec<u32>, Vec<u32>), samples: &[Sample], r: f64) -> f64 {
     use nalgebra::{Matrix3, Matrix6, Vector6};
     let (start, order) = bins;
-    let res = l.res as f64;
     let stride = samples.len().div_ceil(NOISE_SAMPLES).max(1);
     let nk = NOISE_NEIGHBOURS;
     let mut sig: Vec<f64> = samples
@@ -1500,28 +1518,17 @@ fn noise_sigma(l: &Level, bins: &(Vec<u32>, Vec<u32>), samples: &[Sample], r: f6
         .step_by(stride)
         .filter_map(|s| {
             let p = &s.p;
-            let lo: [i64; 3] = std::array::from_fn(|k| ((p[k] - r) * res).floor() as i64);
-            let hi: [i64; 3] = std::array::from_fn(|k| ((p[k] + r) * res).floor() as i64);
             let mut cand: Vec<(f64, u32, [f64; 3])> = Vec::with_capacity(64);
-            for z in lo[2]..=hi[2] {
-                for y in lo[1]..=hi[1] {
-                    for x in lo[0]..=hi[0] {
-                        let cn = l.get(x, y, z);
-                        if cn == NONE {
-                            continue;
-                        }
-                        let cn = cn as usize;
-                        for &si in &order[start[cn] as usize..start[cn + 1] as usize] {
-                            let q = &samples[si as usize].p;
-                            let d: [f64; 3] = std::array::from_fn(|k| (q[k] - p[k]) / r);
-                            let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                            if d2 < 1.0 {
-                                cand.push((d2, si, d));
-                            }
-                        }
+            l.for_each_cell_near(p, r, |cn| {
+                for &si in &order[start[cn] as usize..start[cn + 1] as usize] {
+                    let q = &samples[si as usize].p;
+                    let d: [f64; 3] = std::array::from_fn(|k| (q[k] - p[k]) / r);
+                    let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                    if d2 < 1.0 {
+                        cand.push((d2, si, d));
                     }
                 }
-            }
+            });
             if cand.len() < nk {
                 return None;
             }
@@ -1612,32 +1619,18 @@ impl<'a> KernelGrid<'a> {
     /// fixed order: the same bits for any thread count, and the same bits
     /// as the plain sum through the bins.
     fn density(&self, a: f64, p: &[f64; 3]) -> f64 {
-        let l = self.l;
-        let res = l.res as f64;
         let a2 = a * a;
-        let lo: [i64; 3] = std::array::from_fn(|k| ((p[k] - a) * res).floor() as i64);
-        let hi: [i64; 3] = std::array::from_fn(|k| ((p[k] + a) * res).floor() as i64);
         let mut acc = 0.0;
-        for z in lo[2]..=hi[2] {
-            for y in lo[1]..=hi[1] {
-                for x in lo[0]..=hi[0] {
-                    let cn = l.get(x, y, z);
-                    if cn == NONE {
-                        continue;
-                    }
-                    let cn = cn as usize;
-                    let range = self.start[cn] as usize..self.start[cn + 1] as usize;
-                    for q in &self.pos[range] {
-                        let d2 =
-                            (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
-                        // Branch-free: beyond the radius t = 0 adds +0 (the
-                        // same bits as skipping the sample).
-                        let t = (1.0 - d2 / a2).max(0.0);
-                        acc += t * t;
-                    }
-                }
+        self.l.for_each_cell_near(p, a, |cn| {
+            let range = self.start[cn] as usize..self.start[cn + 1] as usize;
+            for q in &self.pos[range] {
+                let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
+                // Branch-free: beyond the radius t = 0 adds +0 (the same
+                // bits as skipping the sample).
+                let t = (1.0 - d2 / a2).max(0.0);
+                acc += t * t;
             }
-        }
+        });
         acc
     }
 }

@@ -77,11 +77,7 @@ pub fn build(
     let mut local: HashMap<(u32, u32), usize> = HashMap::new();
     let mut start = 0;
     while start < order.len() {
-        let b = bin(order[start] as usize);
-        let mut end = start;
-        while end < order.len() && bin(order[end] as usize) == b {
-            end += 1;
-        }
+        let (b, end) = bin_run(&order, start, &bin);
         let range = &order[start..end];
         local.clear();
         // (component, inherited) groups of this bin.
@@ -200,6 +196,17 @@ pub fn build(
     }
 }
 
+/// The bin of `order[start]` and the end of its run in `order` (sorted by
+/// geodesic distance, so a bin's points are contiguous).
+fn bin_run(order: &[u32], start: usize, bin: &impl Fn(usize) -> u32) -> (u32, usize) {
+    let b = bin(order[start] as usize);
+    let mut end = start;
+    while end < order.len() && bin(order[end] as usize) == b {
+        end += 1;
+    }
+    (b, end)
+}
+
 /// Component of every point of `order` (sorted by geodesic distance)
 /// within its bin: the points of bin `b` joined by graph edges among the
 /// points up to `window` bins past the bin's end. With `window` 0 a bin's
@@ -219,11 +226,7 @@ fn bin_components(
     let mut loc = vec![NONE; n];
     let mut start = 0;
     while start < order.len() {
-        let b = bin(order[start] as usize);
-        let mut end = start;
-        while end < order.len() && bin(order[end] as usize) == b {
-            end += 1;
-        }
+        let (b, end) = bin_run(order, start, bin);
         let mut wend = end;
         if window > 0.0 {
             let lim = (b as f64 + 1.0 + window) * delta;
