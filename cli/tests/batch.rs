@@ -2,19 +2,9 @@
 //! `plantscan measure`, summary/growth tables, a bad input skipped, resume.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn plantscan(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_plantscan"))
-        .args(args)
-        .env("NO_COLOR", "1")
-        .output()
-        .expect("plantscan runs")
-}
-
-fn p(path: &Path) -> &str {
-    path.to_str().expect("utf-8 temp path")
-}
+mod common;
+use common::*;
 
 fn synth(dir: &Path, name: &str, species: &str, seed: &str) {
     let out = dir.join(format!("{name}.d"));

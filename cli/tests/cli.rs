@@ -2,34 +2,6 @@
 //! exit codes and JSON output.
 
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn plantscan(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_plantscan"))
-        .args(args)
-        .env("NO_COLOR", "1")
-        .output()
-        .expect("plantscan runs")
-}
-
-fn ok(out: &Output) -> String {
-    assert!(
-        out.status.success(),
-        "exit {:?}\nstdout:\n{}\nstderr:\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout.clone()).expect("utf-8 stdout")
-}
-
-fn json(out: &Output) -> serde_json::Value {
-    serde_json::from_str(&ok(out)).expect("stdout is JSON")
-}
-
-fn p(path: &Path) -> &str {
-    path.to_str().expect("utf-8 temp path")
-}
 
 #[test]
 fn synth_info_clean_round_trip() {
@@ -254,6 +226,9 @@ fn exit_codes() {
 
 use plantscan_core::io::{read_cloud, write_ply_cloud, NonFinitePolicy, ReadOptions, WriteOptions};
 use plantscan_core::{PointCloud, PropertyValues};
+
+mod common;
+use common::*;
 
 /// A synthetic plant written by `plantscan synth` into `dir/plant/`.
 fn synth_plant(dir: &Path, species: &str, points: &str, extra: &[&str]) -> std::path::PathBuf {

@@ -2,37 +2,14 @@
 //! (cameras on rings around a synthetic plant, the plant's cloud as
 //! `dense/fused.ply`, arbitrary frame and scale).
 
-use std::path::Path;
-use std::process::{Command, Output};
-
 use nalgebra::Vector3;
 use plantscan_colmap::io::{read_model, write_model, ModelFormat};
 use plantscan_colmap::synthetic::{
     synthetic_model, write_synthetic_workspace, SyntheticModel, SyntheticOptions,
 };
 
-fn plantscan(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_plantscan"))
-        .args(args)
-        .env("NO_COLOR", "1")
-        .output()
-        .expect("plantscan runs")
-}
-
-fn ok(out: &Output) -> String {
-    assert!(
-        out.status.success(),
-        "exit {:?}\nstdout:\n{}\nstderr:\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout.clone()).expect("utf-8 stdout")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
+mod common;
+use common::*;
 
 fn model(seed: u64, cloud_points: usize) -> SyntheticModel {
     let mut o = SyntheticOptions {
@@ -60,9 +37,9 @@ fn workspace_to_traits_with_known_distance_between_cameras() {
         "--json",
         "--quiet",
         "colmap",
-        s(&ws),
+        p(&ws),
         "--out",
-        s(&out),
+        p(&out),
         "--known-distance",
         &a.name,
         &b.name,
@@ -103,9 +80,9 @@ fn workspace_to_traits_with_known_distance_between_cameras() {
         "--json",
         "--quiet",
         "measure",
-        s(&fused),
+        p(&fused),
         "--out",
-        s(&mout),
+        p(&mout),
         "--scale",
         &scale_s,
         "--up",
@@ -142,9 +119,9 @@ fn workspace_to_traits_with_known_distance_between_cameras() {
         "--json",
         "--quiet",
         "colmap",
-        s(&ws),
+        p(&ws),
         "--out",
-        s(&out2),
+        p(&out2),
         "--known-distance",
         &a.name,
         &b.name,
@@ -166,7 +143,7 @@ fn analyze_and_convert_match_the_model() {
     let bin = d.path().join("bin");
     write_model(&bin, &m.rec, ModelFormat::Binary, &[]).unwrap();
     let j: serde_json::Value =
-        serde_json::from_str(&ok(&plantscan(&["--json", "colmap", "analyze", s(&bin)]))).unwrap();
+        serde_json::from_str(&ok(&plantscan(&["--json", "colmap", "analyze", p(&bin)]))).unwrap();
     let st = &j["stats"];
     // Expected counts computed here from the tracks (the analyzer counts
     // keypoints of images).
@@ -182,7 +159,7 @@ fn analyze_and_convert_match_the_model() {
         m.rec.points3d.values().map(|p| p.error).sum::<f64>() / m.rec.points3d.len() as f64;
     assert!((st["mean_reprojection_error"].as_f64().unwrap() - err).abs() < 1e-12);
     // Text output has model_analyzer's lines.
-    let text = ok(&plantscan(&["colmap", "analyze", s(&bin)]));
+    let text = ok(&plantscan(&["colmap", "analyze", p(&bin)]));
     assert!(
         text.contains(&format!("Points: {}", m.rec.points3d.len())),
         "{text}"
@@ -193,8 +170,8 @@ fn analyze_and_convert_match_the_model() {
     ok(&plantscan(&[
         "colmap",
         "convert",
-        s(&bin),
-        s(&txt),
+        p(&bin),
+        p(&txt),
         "--output-type",
         "txt",
     ]));
@@ -204,8 +181,8 @@ fn analyze_and_convert_match_the_model() {
     ok(&plantscan(&[
         "colmap",
         "convert",
-        s(&txt),
-        s(&bin2),
+        p(&txt),
+        p(&bin2),
         "--output-type",
         "bin",
     ]));
@@ -221,8 +198,8 @@ fn analyze_and_convert_match_the_model() {
     let o = plantscan(&[
         "colmap",
         "convert",
-        s(&bin),
-        s(&bin),
+        p(&bin),
+        p(&bin),
         "--output-type",
         "bin",
     ]);
@@ -245,7 +222,7 @@ fn bad_models_exit_3_naming_the_file() {
     let p3 = bin.join("points3D.bin");
     let b = std::fs::read(&p3).unwrap();
     std::fs::write(&p3, &b[..b.len() - 3]).unwrap();
-    let o = plantscan(&["colmap", "analyze", s(&bin)]);
+    let o = plantscan(&["colmap", "analyze", p(&bin)]);
     assert_eq!(o.status.code(), Some(3));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -256,17 +233,17 @@ fn bad_models_exit_3_naming_the_file() {
     let mut h = b.clone();
     h[..8].copy_from_slice(&u64::MAX.to_le_bytes());
     std::fs::write(&p3, &h).unwrap();
-    let o = plantscan(&["colmap", "analyze", s(&bin)]);
+    let o = plantscan(&["colmap", "analyze", p(&bin)]);
     assert_eq!(o.status.code(), Some(3));
     // Not a model at all.
-    let o = plantscan(&["colmap", "analyze", s(d.path())]);
+    let o = plantscan(&["colmap", "analyze", p(d.path())]);
     assert_eq!(o.status.code(), Some(3));
     // Bad --known-distance: usage error.
     let o = plantscan(&[
         "colmap",
-        s(d.path()),
+        p(d.path()),
         "--out",
-        s(&d.path().join("o")),
+        p(&d.path().join("o")),
         "--known-distance",
         "a",
         "b",
@@ -287,7 +264,7 @@ fn sparse_only_workspace_warns_that_traits_are_rough() {
     let ws = d.path().join("ws");
     write_model(&ws.join("sparse/0"), &m.rec, ModelFormat::Binary, &[]).unwrap();
     let out = d.path().join("out");
-    let o = plantscan(&["colmap", s(&ws), "--out", s(&out), "--scale", "2.5"]);
+    let o = plantscan(&["colmap", p(&ws), "--out", p(&out), "--scale", "2.5"]);
     let err = String::from_utf8_lossy(&o.stderr);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(err.contains("rough"), "stderr: {err}\nstdout: {text}");

@@ -4,35 +4,14 @@
 
 use std::collections::BTreeSet;
 use std::path::Path;
-use std::process::{Command, Output};
 
 use nalgebra::Point3;
 use plantscan_core::io::{read_mesh, write_ply_cloud, ReadOptions, WriteOptions};
 use plantscan_core::mesh::topology;
 use plantscan_core::{Mesh, PointCloud, PropertyValues};
 
-fn plantscan(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_plantscan"))
-        .args(args)
-        .env("NO_COLOR", "1")
-        .output()
-        .expect("plantscan runs")
-}
-
-fn ok(out: &Output) -> serde_json::Value {
-    assert!(
-        out.status.success(),
-        "exit {:?}\nstdout:\n{}\nstderr:\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("stdout is JSON")
-}
-
-fn p(path: &Path) -> &str {
-    path.to_str().expect("utf-8 temp path")
-}
+mod common;
+use common::*;
 
 fn mesh_of(path: &Path) -> Mesh {
     read_mesh(path, &ReadOptions::default())
@@ -67,7 +46,7 @@ fn mesh_untrimmed_sphere_is_watertight_and_trim_opens_a_cap() {
     let r = 1.5;
     sphere_cloud(&sphere, 15_000, r, false);
     let out = dir.path().join("sphere.mesh.ply");
-    let j = ok(&plantscan(&[
+    let j = json(&plantscan(&[
         "--json",
         "mesh",
         p(&sphere),
@@ -92,14 +71,14 @@ fn mesh_untrimmed_sphere_is_watertight_and_trim_opens_a_cap() {
     sphere_cloud(&cap, 20_000, r, true);
     let closed = dir.path().join("cap.closed.ply");
     let trimmed = dir.path().join("cap.trimmed.ply");
-    let jc = ok(&plantscan(&[
+    let jc = json(&plantscan(&[
         "--json",
         "mesh",
         p(&cap),
         "--out",
         p(&closed),
     ]));
-    let jt = ok(&plantscan(&[
+    let jt = json(&plantscan(&[
         "--json",
         "mesh",
         p(&cap),
@@ -162,7 +141,7 @@ fn mesh_bad_input_exits_3_and_never_overwrites_the_input() {
 fn measure_meshes_face_leaf_ids_match_traits() {
     let dir = tempfile::tempdir().unwrap();
     let plant = dir.path().join("plant");
-    ok(&plantscan(&[
+    json(&plantscan(&[
         "--json",
         "synth",
         "--species",
@@ -175,7 +154,7 @@ fn measure_meshes_face_leaf_ids_match_traits() {
         p(&plant),
     ]));
     let out = dir.path().join("m");
-    let t = ok(&plantscan(&[
+    let t = json(&plantscan(&[
         "--json",
         "measure",
         p(&plant.join("plant.ply")),

@@ -2,25 +2,10 @@
 //! where it goes, what it refuses, which exit codes.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Command;
 
-fn plantscan_in(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_plantscan"))
-        .args(args)
-        .current_dir(dir)
-        .env("NO_COLOR", "1")
-        .output()
-        .expect("plantscan runs")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "exit {:?}\nstdout:\n{}\nstderr:\n{}",
-        o.status.code(),
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+mod common;
+use common::*;
 
 /// An ELF-looking file holding the plugin's class name, made unique by `tag`.
 fn fake_plugin(path: &Path, tag: &str) -> Vec<u8> {
@@ -30,10 +15,6 @@ fn fake_plugin(path: &Path, tag: &str) -> Vec<u8> {
     std::fs::create_dir_all(path.parent().unwrap()).unwrap();
     std::fs::write(path, &b).unwrap();
     b
-}
-
-fn p(path: &Path) -> &str {
-    path.to_str().expect("utf-8 temp path")
 }
 
 #[test]
@@ -49,7 +30,7 @@ fn install_into_a_prefix_finds_the_build_and_replaces_only_plantscan_plugins() {
 
     // found under ./target/meshlab/gui, installed, the path reported
     let o = plantscan_in(
-        work,
+        Some(work),
         &[
             "--json",
             "meshlab",
@@ -72,7 +53,7 @@ fn install_into_a_prefix_finds_the_build_and_replaces_only_plantscan_plugins() {
         "build 2",
     );
     let o = plantscan_in(
-        work,
+        Some(work),
         &[
             "meshlab",
             "install",
@@ -93,7 +74,7 @@ fn install_into_a_prefix_finds_the_build_and_replaces_only_plantscan_plugins() {
     // a foreign file of the same name is never replaced (exit 4)
     std::fs::write(&dest, b"\x7fELF somebody else's plugin").unwrap();
     let o = plantscan_in(
-        work,
+        Some(work),
         &[
             "meshlab",
             "install",
@@ -122,7 +103,7 @@ fn install_meshlab2020_uses_debians_multiarch_layout_and_an_explicit_plugin() {
     let built = fake_plugin(&src, "2020");
     let prefix = dir.path().join("p");
     let o = plantscan_in(
-        dir.path(),
+        Some(dir.path()),
         &[
             "--json",
             "meshlab",
@@ -192,7 +173,7 @@ fn missing_or_wrong_plugins_and_options_are_clear_errors() {
     let junk = dir.path().join("junk.so");
     std::fs::write(&junk, b"\x7fELF not ours").unwrap();
     let o = plantscan_in(
-        dir.path(),
+        Some(dir.path()),
         &[
             "meshlab",
             "install",
@@ -220,7 +201,7 @@ fn missing_or_wrong_plugins_and_options_are_clear_errors() {
         vec!["meshlab", "install", "--pymeshlab", "--variant", "gui"],
         vec!["meshlab", "install"],
     ] {
-        let o = plantscan_in(dir.path(), &args);
+        let o = plantscan_in(Some(dir.path()), &args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o));
     }
     // --pymeshlab with an interpreter that has no pymeshlab: exit 3
@@ -230,7 +211,7 @@ fn missing_or_wrong_plugins_and_options_are_clear_errors() {
         "py",
     );
     let o = plantscan_in(
-        dir.path(),
+        Some(dir.path()),
         &[
             "meshlab",
             "install",
