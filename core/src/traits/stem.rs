@@ -3,9 +3,10 @@
 //! Stem points (stem, stem apex, petioles) are linked in a kNN graph;
 //! geodesic distance from the lowest points (the stem base) cuts them into
 //! slices 3 spacings thick, and each slice into connected pieces. The main
-//! stem is followed from the bottom piece upward, always into the largest
-//! connected piece of the next slice (petioles are thinner than the stem
-//! and branch off as separate pieces). Robust ring centres of the main
+//! stem is the heaviest path of linked pieces from a bottom piece upward
+//! (most stem points from there to its end): petioles, and leaf bases
+//! labelled stem, branch off as separate pieces that end soon, while the
+//! stem goes on. Robust ring centres of the main
 //! pieces, averaged over about a stem diameter, form the centreline; its
 //! base is placed at the bottom cut of the tube (with the sampling-gap
 //! correction). A leaf attaches where its base touches the main stem
@@ -146,17 +147,30 @@ impl StemModel {
         for (c, bp) in comps.iter_mut().zip(&best_pred) {
             c.pred = bp.1;
         }
-        // Main stem: from the largest bottom piece, always into the largest
-        // linked piece of the next slice.
+        // Main stem: the heaviest path (points from a piece to the end of
+        // its heaviest continuation; links only go one slice up). Into the
+        // largest next piece instead, a leaf base labelled stem that
+        // outnumbers the stem's ring for a few slices ended the stem there.
+        let mut heavy = vec![0u64; comps.len()];
+        let mut order: Vec<usize> = (0..comps.len()).collect();
+        order.sort_unstable_by_key(|&c| std::cmp::Reverse(comp_slice[c]));
+        for &c in &order {
+            let below = succ[c]
+                .iter()
+                .map(|&s| heavy[s as usize])
+                .max()
+                .unwrap_or(0);
+            heavy[c] = comps[c].count as u64 + below;
+        }
         let mut cur = (0..comps.len())
             .filter(|&c| comp_slice[c] == 0)
-            .max_by_key(|&c| (comps[c].count, std::cmp::Reverse(c)))?;
+            .max_by_key(|&c| (heavy[c], std::cmp::Reverse(c)))?;
         let mut on_main = vec![false; comps.len()];
         let mut chain = vec![cur];
         on_main[cur] = true;
         while let Some(&next) = succ[cur]
             .iter()
-            .max_by_key(|&&c| (comps[c as usize].count, std::cmp::Reverse(c)))
+            .max_by_key(|&&c| (heavy[c as usize], std::cmp::Reverse(c)))
         {
             cur = next as usize;
             if on_main[cur] {
@@ -526,6 +540,43 @@ mod tests {
         let mut end = vec![200.0; 40];
         end.extend([60.0, 5.0]);
         assert_eq!(thin_tail(&end), None);
+    }
+
+    /// A tube (r 0.5, 10 long, spacing 0.1) with a solid flap stuck to its
+    /// side at height 3: a leaf's sheath base labelled stem. The flap's
+    /// pieces outnumber the tube's ring in the slices where it parts from
+    /// the tube; following the largest next piece walked into it and ended
+    /// the stem at 3.6 (maize 0.8 seed 1 with auto labels: 3.0 of 39.6 cm).
+    #[test]
+    fn main_chain_follows_the_heaviest_path_not_a_side_flap() {
+        let h = 0.1;
+        let mut pts = Vec::new();
+        let nr = (2.0 * std::f64::consts::PI * 0.5 / h).round() as usize;
+        for k in 0..=100 {
+            for j in 0..nr {
+                let a = 2.0 * std::f64::consts::PI * (j as f64 + 0.5 * (k % 2) as f64) / nr as f64;
+                pts.push(Point3::new(0.5 * a.cos(), 0.5 * a.sin(), k as f64 * h));
+            }
+        }
+        for i in 0..16 {
+            for j in -5..=5 {
+                for k in 0..=6 {
+                    pts.push(Point3::new(
+                        0.5 + i as f64 * h,
+                        j as f64 * h,
+                        3.0 + k as f64 * h,
+                    ));
+                }
+            }
+        }
+        let index = SpatialIndex::new(&pts);
+        let m =
+            StemModel::build(&pts, Some(&index), &Vector3::z(), &TraitsOptions::default()).unwrap();
+        assert!(
+            (m.length() - 10.0).abs() < 0.3,
+            "stem length {}",
+            m.length()
+        );
     }
 
     #[test]
