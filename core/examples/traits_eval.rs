@@ -9,7 +9,7 @@
 //! cargo run --release -p plantscan-core --example traits_eval -- \
 //!     [--points 150000] [--seeds 1,2,3] [--stages 0.3,0.8] [--species maize,...]
 //!     [--holes 6] [--no-auto] [--verbose] [--geodesic-midrib] [--no-flat]
-//!     [--ring-fit]
+//!     [--ring-fit] [--no-follow-blade]
 //! ```
 
 use std::collections::BTreeMap;
@@ -211,6 +211,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if args.iter().any(|a| a == "--no-flat") {
         opts.flat_midrib = false;
+    }
+    if args.iter().any(|a| a == "--no-follow-blade") {
+        opts.attach_follow_blade = false;
     }
     if args.iter().any(|a| a == "--ring-fit") {
         opts.stem_ring_fit = true;

@@ -233,6 +233,62 @@ fn stem_height_of_young_stemmed_plants_within_three_percent() {
     assert!(mape <= 3.0, "stem height MAPE {mape:.2} %");
 }
 
+/// A young lettuce (short, thick stem; lettuce 0.3 seed 4 of traits_eval):
+/// its lowest stem point sits 4σ of noise below the stem's end, and when
+/// that point alone was the source of the stem's geodesic slices they
+/// were arcs spreading from one side, the base landed 0.44 cm off the axis
+/// and the stem height read +66 %. The band from the 5th-lowest point, the
+/// rank-based low edge and the blades followed back to the stem surface
+/// give a base on the axis and +2.5 %.
+#[test]
+fn young_lettuce_stem_base_on_the_axis() {
+    let mut o = SynthOptions::preset(Species::Lettuce, 0.3).with_seed(4);
+    o.target_points = Some(150_000);
+    o.ground = false;
+    o.holes = 6;
+    let p = synth::generate(&o).unwrap();
+    let t = traits_of(&p);
+    let b = nalgebra::Point3::from(t.plant.stem_base.expect("stem base"));
+    let off = (b - p.truth.stem.base_model).norm() / p.truth.frame.scale;
+    let h = t.plant.stem_height.expect("stem height");
+    let ape = 100.0 * (h - p.truth.stem_height).abs() / p.truth.stem_height;
+    eprintln!(
+        "base {off:.3} cm off; stem {h:.3} vs {:.3} cm ({ape:.2} %)",
+        p.truth.stem_height
+    );
+    assert!(off < 0.1, "stem base {off:.3} cm from the truth");
+    assert!(ape < 6.0, "stem height {ape:.2} %");
+}
+
+/// A sparse tomato (30 000 points with the ground: ~10–20 stem points per
+/// slice; the plant of `cli/tests/colmap.rs`'s synthetic workspace): its
+/// stem's slices fall apart into arcs, and at a node the petiole's first
+/// piece held more points than either arc; the main chain stepped into the
+/// largest piece, left the stem into a petiole and read 4.6 cm (13.7 cm
+/// with the lowest point as the source) for 16.3. The heaviest path stays
+/// on the stem.
+#[test]
+fn sparse_stem_is_followed_past_its_petioles() {
+    let mut o = SynthOptions::preset(Species::Tomato, 0.6).with_seed(11);
+    o.target_points = Some(30_000);
+    o.transform = Some(Similarity::random(111));
+    let p = synth::generate(&o).unwrap();
+    let t = traits_of(&p);
+    let h = t.plant.stem_height.expect("stem height");
+    let len = t.plant.stem_length.expect("stem length");
+    let ape = 100.0 * (h - p.truth.stem_height).abs() / p.truth.stem_height;
+    eprintln!(
+        "stem {h:.3} vs {:.3} cm ({ape:.2} %), length {len:.3} vs {:.3}",
+        p.truth.stem_height, p.truth.stem.length
+    );
+    assert!(ape < 10.0, "stem height {ape:.2} %");
+    assert!(
+        (len / p.truth.stem.length - 1.0).abs() < 0.1,
+        "stem length {len:.3} vs {:.3}",
+        p.truth.stem.length
+    );
+}
+
 #[test]
 fn degenerate_inputs_give_clear_results() {
     // nalgebra is not a dependency of this crate: take the point and vector

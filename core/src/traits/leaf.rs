@@ -95,6 +95,10 @@ pub(crate) struct LeafMeasure {
     pub sigma: Option<f64>,
     /// Base for the stem attachment when it differs from `stipule`.
     pub attach_base: Option<Point3<f64>>,
+    /// Unit direction of the slice midrib at the attachment base, into the
+    /// blade: the blade's narrow first part carries few points, so the stem
+    /// attachment follows it back to the stem surface.
+    pub attach_dir: Option<Vector3<f64>>,
 }
 
 /// A polyline parametrised by arc length, extended by straight lines
@@ -385,6 +389,7 @@ pub(crate) fn measure_leaf(
         None
     };
     let first = place_ends(pts, ctx, base, &mid, nb, gmax, h, opts);
+    out.attach_dir = base_direction(&mid, first.start, first.tip, h);
     let (mid, ends) = match flat_mid {
         Some(f) => {
             out.attach_base = Some(mid.point_at(first.start));
@@ -633,6 +638,25 @@ fn place_ends(
         note,
     }
 }
+
+/// Unit direction of `mid` from `start` into the blade: the chord over
+/// [`BASE_DIR_FRACTION`] of the length (at least 3 spacings), so noise near
+/// the base does not tilt it; `None` for a degenerate midrib.
+fn base_direction(mid: &Polyline, start: f64, tip: f64, h: f64) -> Option<Vector3<f64>> {
+    let len = tip - start;
+    if !(len.is_finite() && len > 0.0) {
+        return None;
+    }
+    let span = (BASE_DIR_FRACTION * len).max(3.0 * h).min(len);
+    let d = mid.point_at(start + span) - mid.point_at(start);
+    let n = d.norm();
+    (n.is_finite() && n > 0.0).then(|| d / n)
+}
+
+/// Part of the leaf length over which the base direction is taken (0.03,
+/// 0.05 and 0.2 give the same stem heights within 0.1 %: the stiff midrib
+/// is straight there).
+const BASE_DIR_FRACTION: f64 = 0.1;
 
 /// Largest finite value (NaN for none).
 fn finite_max(v: &[f64]) -> f64 {

@@ -130,6 +130,11 @@ pub struct TraitsOptions {
     /// 0.61 → 0.25 % — but the rosettes' top attachments sit above their
     /// nodes, and their stem height gets worse; docs/traits.md).
     pub stem_ring_fit: bool,
+    /// A sessile blade's attachment is found by following the blade's
+    /// base direction back to the stem surface and taking the centreline
+    /// point level with that entry (the narrow first part of a blade carries
+    /// few points, so its lowest points sit above the node). Default true.
+    pub attach_follow_blade: bool,
 }
 
 /// Midrib of the default leaf method (`docs/traits.md`).
@@ -158,6 +163,7 @@ impl Default for TraitsOptions {
             midrib: Midrib::Stiff,
             flat_midrib: true,
             stem_ring_fit: false,
+            attach_follow_blade: true,
         }
     }
 }
@@ -465,8 +471,11 @@ pub fn measure(input: &TraitsInput, opts: &TraitsOptions) -> Result<PlantTraits>
         .iter()
         .map(|(m, th)| {
             let sm = stem_model.as_ref()?;
-            let b = m.attach_base.or(m.stipule).or(th.stipule)?;
-            sm.attachment(&b, stem_index.as_ref()?)
+            let (b, dir) = match m.attach_base.or(m.stipule) {
+                Some(b) => (b, m.attach_dir.filter(|_| opts.attach_follow_blade)),
+                None => (th.stipule?, None),
+            };
+            sm.attachment(&b, dir.as_ref(), &stem_pts, stem_index.as_ref()?)
         })
         .collect();
     // An unsure attachment (base away from the stem) still counts when the

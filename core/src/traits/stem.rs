@@ -3,9 +3,10 @@
 //! Stem points (stem, stem apex, petioles) are linked in a kNN graph;
 //! geodesic distance from the lowest points (the stem base) cuts them into
 //! slices 3 spacings thick, and each slice into connected pieces. The main
-//! stem is followed from the bottom piece upward, always into the largest
-//! connected piece of the next slice (petioles are thinner than the stem
-//! and branch off as separate pieces). Robust ring centres of the main
+//! stem is the heaviest path of linked pieces upward from a bottom piece
+//! (petioles are thinner and shorter than the stem above them and branch
+//! off as separate pieces; a sparse stem's slice may fall apart into arcs
+//! smaller than a petiole's piece). Robust ring centres of the main
 //! pieces, averaged over about a stem diameter, form the centreline; its
 //! base is placed at the bottom cut of the tube (with the sampling-gap
 //! correction). A leaf attaches where its base touches the main stem
@@ -44,6 +45,7 @@ pub(crate) struct StemModel {
     comps: Vec<Comp>,
     on_main: Vec<bool>,
     radius: f64,
+    up: Vector3<f64>,
 }
 
 fn find(p: &mut [u32], mut x: u32) -> u32 {
@@ -75,7 +77,16 @@ impl StemModel {
         }
         let graph = Graph::knn(index, opts.neighbors);
         let hgt: Vec<f64> = pts.iter().map(|p| p.coords.dot(up)).collect();
-        let hmin = hgt.iter().copied().fold(f64::INFINITY, f64::min);
+        // The base band starts at the SOURCE_RANK-th lowest point, not the
+        // lowest (measured: the lowest of a young lettuce's stem points sat
+        // 4σ below the stem's end): a lone point carried down by noise would otherwise be the
+        // only source, and the geodesic slices of a short, thick stem are
+        // then arcs spreading from one side of it, not rings.
+        let hmin = {
+            let mut hs = hgt.clone();
+            let k = SOURCE_RANK.min(n) - 1;
+            *hs.select_nth_unstable_by(k, |a, b| a.total_cmp(b)).1
+        };
         let sources: Vec<usize> = (0..n).filter(|&i| hgt[i] <= hmin + 2.0 * h).collect();
         let geo = geodesic(pts, &graph, &sources, 64);
         let dz = 3.0 * h;
@@ -146,24 +157,12 @@ impl StemModel {
         for (c, bp) in comps.iter_mut().zip(&best_pred) {
             c.pred = bp.1;
         }
-        // Main stem: from the largest bottom piece, always into the largest
-        // linked piece of the next slice.
-        let mut cur = (0..comps.len())
-            .filter(|&c| comp_slice[c] == 0)
-            .max_by_key(|&c| (comps[c].count, std::cmp::Reverse(c)))?;
+        // Main stem: the heaviest path of linked pieces from a bottom piece.
+        let counts: Vec<u32> = comps.iter().map(|c| c.count).collect();
+        let mut chain = heaviest_chain(&comp_slice, &counts, &succ)?;
         let mut on_main = vec![false; comps.len()];
-        let mut chain = vec![cur];
-        on_main[cur] = true;
-        while let Some(&next) = succ[cur]
-            .iter()
-            .max_by_key(|&&c| (comps[c as usize].count, std::cmp::Reverse(c)))
-        {
-            cur = next as usize;
-            if on_main[cur] {
-                break;
-            }
-            on_main[cur] = true;
-            chain.push(cur);
+        for &c in &chain {
+            on_main[c] = true;
         }
         // Points of the main pieces.
         let mut chain_pos = vec![usize::MAX; comps.len()];
@@ -258,7 +257,7 @@ impl StemModel {
         let mut base = verts[0];
         if !groups[0].is_empty() {
             let (lo, hi, cnt) = axial(&groups[0], &verts[0], &t0);
-            let mut gap = 0.0;
+            let mut end = lo;
             if opts.end_correction && hi > lo {
                 let radial: Vec<f64> = groups[0]
                     .iter()
@@ -271,9 +270,14 @@ impl StemModel {
                 let sig = (radial.iter().map(|r| (r - rm).powi(2)).sum::<f64>()
                     / radial.len() as f64)
                     .sqrt();
-                gap = expected_gap(cnt / (hi - lo), sig);
+                let mut a: Vec<f64> = groups[0]
+                    .iter()
+                    .map(|&i| (pts[i] - verts[0]).dot(&t0))
+                    .collect();
+                a.sort_unstable_by(|x, y| x.total_cmp(y));
+                end = low_edge(&a, cnt / (hi - lo), sig);
             }
-            base = verts[0] + t0 * (lo - gap);
+            base = verts[0] + t0 * end;
         }
         let mut top = verts[nv - 1];
         if !groups[nv - 1].is_empty() {
@@ -294,6 +298,7 @@ impl StemModel {
             comps,
             on_main,
             radius,
+            up: *up,
         })
     }
 
@@ -315,7 +320,18 @@ impl StemModel {
     /// blade's lowest part lost to a hole or hidden by another leaf) or a
     /// petiole line that misses the stem gives a projection only, marked
     /// unsure; stem height ignores unsure attachments when it has sure ones.
-    pub fn attachment(&self, b: &Point3<f64>, index: &SpatialIndex) -> Option<Attachment> {
+    ///
+    /// `dir` (unit, from the base into the blade) is the blade's direction
+    /// at its base: a sessile blade is followed back along it to the stem
+    /// surface ([`StemModel::surface_entry`]), and attaches at the
+    /// centreline's point level with that entry.
+    pub fn attachment(
+        &self,
+        b: &Point3<f64>,
+        dir: Option<&Vector3<f64>>,
+        pts: &[Point3<f64>],
+        index: &SpatialIndex,
+    ) -> Option<Attachment> {
         let near = 2.0 * self.radius + 6.0 * self.spacing;
         let direct = |p: &Point3<f64>| {
             let (s, q) = self.project(p);
@@ -329,6 +345,16 @@ impl StemModel {
         let q = index.nearest(b)?.index;
         let mut c = self.comp_of[q];
         if c == NONE || self.on_main[c as usize] {
+            if let Some(e) = dir.and_then(|d| self.surface_entry(b, d, near, pts, index)) {
+                let s = self.level_with(&e);
+                let point = self.line.point_at(s);
+                return Some(Attachment {
+                    s,
+                    point,
+                    reach: (b - point).norm(),
+                    sure: true,
+                });
+            }
             return Some(direct(b));
         }
         // Follow the petiole down to the main stem.
@@ -398,6 +424,87 @@ impl StemModel {
     }
 }
 
+impl StemModel {
+    /// Where the line from `b` back along `-dir` (`dir` unit, pointing into
+    /// the blade) first comes within the stem radius of the centreline,
+    /// walking at most `max` in quarter-spacing steps; `None` when `b` is
+    /// already inside the tube, the line misses it, or `dir` is not finite.
+    fn surface_entry(
+        &self,
+        b: &Point3<f64>,
+        dir: &Vector3<f64>,
+        max: f64,
+        pts: &[Point3<f64>],
+        index: &SpatialIndex,
+    ) -> Option<Point3<f64>> {
+        if !(dir.iter().all(|x| x.is_finite()) && (dir.norm() - 1.0).abs() < 1e-6) {
+            return None;
+        }
+        // Inside the stem surface: nearer the centreline than the mean of
+        // the nearest stem points (the local radius; a steep blade meets
+        // the tube at a grazing angle, so a global radius a little off
+        // would move the entry by that error × the blade's slope).
+        let radial = |p: &Point3<f64>| (p - self.project(p).1).norm();
+        let mut nb = Vec::new();
+        let mut inside = |p: &Point3<f64>| {
+            index.knn_into(p, SURFACE_NEIGHBOURS, &mut nb);
+            if nb.is_empty() {
+                return false;
+            }
+            let r = nb.iter().map(|x| radial(&pts[x.index])).sum::<f64>() / nb.len() as f64;
+            radial(p) <= r
+        };
+        if !(self.radius > 0.0 && self.radius.is_finite()) || inside(b) {
+            return None;
+        }
+        let step = 0.25 * self.spacing;
+        let n = (max / step).ceil().min(100_000.0) as usize;
+        let (mut lo, mut hi) = (0.0, f64::NAN);
+        for k in 1..=n {
+            let t = k as f64 * step;
+            if inside(&(b - dir * t)) {
+                hi = t;
+                break;
+            }
+            lo = t;
+        }
+        if hi.is_nan() {
+            return None;
+        }
+        for _ in 0..20 {
+            let m = 0.5 * (lo + hi);
+            if inside(&(b - dir * m)) {
+                hi = m;
+            } else {
+                lo = m;
+            }
+        }
+        Some(b - dir * hi)
+    }
+
+    /// Arc length of the centreline point level with `p` (same height
+    /// along up) near its projection: a sessile blade leaves the stem
+    /// sideways from its node, so the level point is the node even where
+    /// the measured centreline tilts (the perpendicular projection then
+    /// slides along it by the radius × the tilt).
+    fn level_with(&self, p: &Point3<f64>) -> f64 {
+        let (s0, q) = self.project(p);
+        let t = self
+            .line
+            .smooth_tangent(s0, self.radius.max(3.0 * self.spacing));
+        let tu = t.dot(&self.up);
+        if tu < 0.3 {
+            return s0;
+        }
+        let ds = ((p - q).dot(&self.up) / tu).clamp(-2.0 * self.radius, 2.0 * self.radius);
+        (s0 + ds).clamp(0.0, self.line.length())
+    }
+}
+
+/// Stem points whose mean distance from the centreline is the local
+/// surface radius in [`StemModel::surface_entry`].
+const SURFACE_NEIGHBOURS: usize = 16;
+
 /// Where a leaf meets the stem centreline ([`StemModel::attachment`]).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Attachment {
@@ -433,6 +540,63 @@ fn smooth_centreline(raw: &Polyline, radius: f64, h: f64) -> Option<Polyline> {
 /// Knot spacing of the smoothed centreline, in stem radii.
 const KNOT_RADII: f64 = 4.0;
 
+/// The main chain up to session 8 (the test's reference): from the largest
+/// bottom piece, always into the largest linked piece of the next slice.
+#[cfg(test)]
+fn greedy_chain(slice: &[u32], count: &[u32], succ: &[Vec<u32>]) -> Option<Vec<usize>> {
+    let mut cur = (0..count.len())
+        .filter(|&c| slice[c] == 0)
+        .max_by_key(|&c| (count[c], std::cmp::Reverse(c)))?;
+    let mut seen = vec![false; count.len()];
+    let mut chain = vec![cur];
+    seen[cur] = true;
+    while let Some(&next) = succ[cur]
+        .iter()
+        .max_by_key(|&&c| (count[c as usize], std::cmp::Reverse(c)))
+    {
+        cur = next as usize;
+        if seen[cur] {
+            break;
+        }
+        seen[cur] = true;
+        chain.push(cur);
+    }
+    Some(chain)
+}
+
+/// The main chain of slice pieces: the path upward through linked pieces
+/// of consecutive slices that holds the most points (dynamic programming
+/// from the top slice down). A sparse stem's slice falls apart into arcs,
+/// so at a node the petiole's first piece can hold more points than any
+/// one arc of the stem beside it, and a greedy step into the largest piece
+/// leaves the stem there; the stem above a node holds more points than any
+/// one petiole, so the heaviest path stays on it.
+fn heaviest_chain(slice: &[u32], count: &[u32], succ: &[Vec<u32>]) -> Option<Vec<usize>> {
+    let n = count.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_unstable_by_key(|&c| std::cmp::Reverse(slice[c]));
+    let mut weight = vec![0u64; n];
+    let mut next = vec![usize::MAX; n];
+    for &c in &order {
+        let best = succ[c]
+            .iter()
+            .map(|&s| s as usize)
+            .filter(|&s| slice[s] > slice[c])
+            .max_by_key(|&s| (weight[s], std::cmp::Reverse(s)));
+        weight[c] = count[c] as u64 + best.map_or(0, |s| weight[s]);
+        next[c] = best.unwrap_or(usize::MAX);
+    }
+    let mut cur = (0..n)
+        .filter(|&c| slice[c] == 0)
+        .max_by_key(|&c| (weight[c], std::cmp::Reverse(c)))?;
+    let mut chain = vec![cur];
+    while next[cur] != usize::MAX {
+        cur = next[cur];
+        chain.push(cur);
+    }
+    Some(chain)
+}
+
 /// Start of a thin tail of the main chain, from the point counts of its
 /// pieces (slices of equal thickness, so a count is proportional to the
 /// tube's circumference): the longest suffix of at least [`TAIL_MIN`]
@@ -462,6 +626,37 @@ fn thin_tail(counts: &[f64]) -> Option<usize> {
         })
     })
 }
+
+/// The base band of the stem starts at the height of its
+/// `SOURCE_RANK`-th lowest point (rank max(n / 100, 5) was measured too:
+/// lettuce stem height 17.5 % on seeds 1-6 against 12.6 %; docs/traits.md).
+const SOURCE_RANK: usize = 5;
+
+/// Where a tube sampled with axial density `lambda` and blurred by
+/// gaussian noise `sigma` ends on the low side, from its sorted axial
+/// coordinates `a`: a blurred end at `e` leaves `λσ·φ(0) ≈ 0.4·λσ` points
+/// below `e` on average, so when that count is at least
+/// [`LOW_EDGE_MIN_COUNT`] the end is the value of that rank (one point
+/// carried far down by noise does not move it); otherwise the lowest value
+/// minus the expected sampling gap ([`expected_gap`]).
+fn low_edge(a: &[f64], lambda: f64, sigma: f64) -> f64 {
+    let Some(&lo) = a.first() else {
+        return f64::NAN;
+    };
+    let m = lambda * sigma * 0.398_942_280_401_432_7;
+    if m.is_finite() && m >= LOW_EDGE_MIN_COUNT && a.len() as f64 > 4.0 * m {
+        // The value whose rank (from 0.5 for the lowest) is m.
+        let x = m - 0.5;
+        let k = x.floor() as usize;
+        let f = x - k as f64;
+        return a[k] + f * (a[k + 1] - a[k]);
+    }
+    lo - expected_gap(lambda, sigma)
+}
+
+/// Smallest expected count below a blurred end for the rank estimate of
+/// [`low_edge`].
+const LOW_EDGE_MIN_COUNT: f64 = 3.0;
 
 /// Fewest pieces in a thin tail ([`thin_tail`]).
 const TAIL_MIN: usize = 3;
@@ -511,6 +706,62 @@ mod tests {
         let mut c: Vec<f64> = (0..40).map(|i| 200.0 + (i % 5) as f64 * 10.0).collect();
         c.extend([70.0, 65.0, 60.0, 62.0, 58.0, 30.0, 2.0]);
         assert_eq!(thin_tail(&c), Some(40));
+    }
+
+    #[test]
+    fn heaviest_chain_stays_on_a_sparse_stem_past_a_petiole() {
+        // Pieces: 0 the stem's bottom ring (slice 0); at slice 1 the ring
+        // falls apart into two arcs (1, 2, 6 points each) beside the
+        // petiole's first piece (3, 8 points); the arcs join again (4) and
+        // the stem goes on (6, 8); the petiole thins out (5, 7).
+        let slice = [0, 1, 1, 1, 2, 2, 3, 3, 4];
+        let count = [20, 6, 6, 8, 14, 4, 14, 3, 14];
+        let succ: Vec<Vec<u32>> = vec![
+            vec![1, 2, 3],
+            vec![4],
+            vec![4],
+            vec![5],
+            vec![6],
+            vec![7],
+            vec![8],
+            vec![],
+            vec![],
+        ];
+        let h = heaviest_chain(&slice, &count, &succ).unwrap();
+        assert_eq!(h, vec![0, 1, 4, 6, 8]);
+        // The greedy step into the largest piece leaves into the petiole.
+        assert_eq!(
+            greedy_chain(&slice, &count, &succ).unwrap(),
+            vec![0, 3, 5, 7]
+        );
+        // No bottom piece: no chain.
+        assert!(heaviest_chain(&[1], &[5], &[vec![]]).is_none());
+    }
+
+    #[test]
+    fn low_edge_of_a_noisy_tube_ignores_a_lone_low_point() {
+        use rand::{Rng, SeedableRng};
+        use rand_distr::{Distribution, StandardNormal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        // 2000 points on [0, 1.3] (λ ≈ 1540), σ = 0.05, one at -4.5σ.
+        let (lambda, sigma) = (2000.0 / 1.3, 0.05);
+        let mut a: Vec<f64> = (0..2000)
+            .map(|_| {
+                let z: f64 = StandardNormal.sample(&mut rng);
+                rng.random_range(0.0..1.3) + sigma * z
+            })
+            .collect();
+        a.push(-4.5 * sigma);
+        a.sort_unstable_by(|x, y| x.total_cmp(y));
+        let e = low_edge(&a, lambda, sigma);
+        assert!(e.abs() < 0.2 * sigma, "edge {e}");
+        // The lowest point minus the (noise) gap is more than twice as far.
+        let old = a[0] - expected_gap(lambda, sigma);
+        assert!(old.abs() > 2.0 * e.abs(), "old {old}, new {e}");
+        // Sparse, noise-free: the lowest point minus the gap 1/λ.
+        let b = [0.5, 0.7, 0.9, 1.1];
+        assert!((low_edge(&b, 5.0, 0.0) - 0.3).abs() < 1e-12);
+        assert!(low_edge(&[], 5.0, 0.1).is_nan());
     }
 
     #[test]
@@ -594,6 +845,47 @@ fn ring_centre(
         return None;
     }
     Some(c + e1 * cx + e2 * cy)
+}
+
+#[cfg(test)]
+mod attach_tests {
+    use super::*;
+
+    #[test]
+    fn a_steep_sessile_blade_is_followed_back_to_its_node() {
+        // A vertical stem of radius 0.5 from z 0 to 2 (spacing ~0.03); a
+        // blade leaves its surface at z 1 at 70° elevation, and its first
+        // sampled point is 0.3 along it (the narrow base carries none).
+        let (r, dz, na) = (0.5, 0.03, 104);
+        let mut pts = Vec::new();
+        for k in 0..=66 {
+            for j in 0..na {
+                let a = std::f64::consts::TAU * (j as f64 + 0.5 * (k % 2) as f64) / na as f64;
+                pts.push(Point3::new(r * a.cos(), r * a.sin(), k as f64 * dz));
+            }
+        }
+        let index = SpatialIndex::new(&pts);
+        let up = Vector3::z();
+        let m = StemModel::build(&pts, Some(&index), &up, &TraitsOptions::default()).unwrap();
+        assert!(
+            m.base.z.abs() < 0.03 && m.base.x.hypot(m.base.y) < 0.02,
+            "{:?}",
+            m.base
+        );
+        let e = 70f64.to_radians();
+        let dir = Vector3::new(e.cos(), 0.0, e.sin());
+        let b = Point3::new(r, 0.0, 1.0) + dir * 0.3;
+        let a = m.attachment(&b, Some(&dir), &pts, &index).unwrap();
+        assert!((a.s - 1.0).abs() < 0.03, "followed back: {}", a.s);
+        assert!(a.sure);
+        // Without the direction: the projection of the first point, 0.28 up.
+        let p = m.attachment(&b, None, &pts, &index).unwrap();
+        assert!(p.s > 1.2, "projected: {}", p.s);
+        // A non-finite direction falls back to the projection.
+        let nan = Vector3::new(f64::NAN, 0.0, 1.0);
+        let q = m.attachment(&b, Some(&nan), &pts, &index).unwrap();
+        assert!((q.s - p.s).abs() < 1e-12);
+    }
 }
 
 #[cfg(test)]
