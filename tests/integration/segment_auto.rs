@@ -1,6 +1,7 @@
 //! `segment::auto`: accuracy per species on small synthetic plants,
 //! invariance under similarity transforms and y-up, degenerate inputs.
 
+use plantscan_core::clean::{clean, CleanOptions};
 use plantscan_core::metrics::adjusted_rand_index;
 use plantscan_core::segment::auto::{segment, segment_points, AutoOptions};
 use plantscan_core::segment::{Segmentation, ORGAN_LEAF, ORGAN_NONE, ORGAN_STEM};
@@ -18,15 +19,21 @@ fn plant(species: Species, stage: f64, seed: u64, transform: Option<Similarity>)
 
 /// (ARI over plant points, organ accuracy).
 fn score(p: &SynthPlant, s: &Segmentation) -> (f64, f64) {
+    score_truth(&p.organ, &p.leaf, s)
+}
+
+/// (ARI over plant points, organ accuracy) against true organs and leaf
+/// ids given per point of the segmented cloud.
+fn score_truth(organ: &[u8], leaf: &[u32], s: &Segmentation) -> (f64, f64) {
     let mut t = Vec::new();
     let mut q = Vec::new();
     let mut ok = 0usize;
-    for i in 0..p.cloud.len() {
-        let o = p.organ[i];
+    for i in 0..organ.len() {
+        let o = organ[i];
         if o != 1 && o != 2 {
             continue;
         }
-        t.push(if o == 2 { p.leaf[i] as i64 } else { 0 });
+        t.push(if o == 2 { leaf[i] as i64 } else { 0 });
         q.push(match s.organ[i] {
             ORGAN_LEAF => s.leaf[i] as i64,
             ORGAN_STEM => 0,
@@ -122,6 +129,40 @@ fn maize_top_leaf_is_not_walked_as_stem() {
     let (ari, organ) = segment_and_score(&p, "maize 0.3 seed 2");
     assert!(organ >= 0.97, "organ accuracy {organ:.3}");
     assert!(ari >= 0.95, "ARI {ari:.3}");
+}
+
+/// A mature lettuce on the ground, cleaned (ground and outliers removed):
+/// its short stem hides under the leaves, so the base is a small patch
+/// whose running width (one spacing) made the stem walk reject the head
+/// (9 leaf tips) as "too wide" and walk an outer leaf instead; the head
+/// was then one leaf and no apex re-split candidate (ARI 0.309, 10 of 22
+/// leaves; with the width floor 0.516, 13 of 22).
+#[test]
+fn lettuce_on_the_ground_walks_into_its_head() {
+    let mut o = SynthOptions::preset(Species::Lettuce, 0.8).with_seed(2);
+    o.target_points = Some(150_000);
+    o.holes = 6;
+    o.ground = true;
+    o.outliers = 0.01;
+    let p = synth::generate(&o).unwrap();
+    let c = clean(&p.cloud, &CleanOptions::default()).unwrap();
+    let organ: Vec<u8> = c.kept.iter().map(|&i| p.organ[i]).collect();
+    let leaf: Vec<u32> = c.kept.iter().map(|&i| p.leaf[i]).collect();
+    let opts = AutoOptions {
+        up: Some(p.truth.frame.up),
+        ..Default::default()
+    };
+    let s = segment(&c.cloud, &opts).unwrap();
+    check_consistency(&s, c.cloud.len());
+    let (ari, organ_acc) = score_truth(&organ, &leaf, &s);
+    eprintln!(
+        "lettuce 0.8 seed 2 cleaned: ARI {ari:.3} organ {organ_acc:.3} leaves {} / {}",
+        s.leaf_count(),
+        p.truth.leaf_count
+    );
+    assert!(ari >= 0.45, "ARI {ari:.3}");
+    assert!(organ_acc >= 0.9, "organ accuracy {organ_acc:.3}");
+    assert!(s.leaf_count() >= 12, "leaf count {}", s.leaf_count());
 }
 
 /// Raw clouds of 40 k points (a bin is a few random points across): a

@@ -383,6 +383,13 @@ const STRIP_ISO: f64 = 0.15;
 /// 0.45 with 0.3).
 const TUBE_ISO: f64 = 0.45;
 
+/// Smallest running stem width the stem walk compares a child's width
+/// with, as a fraction of the stem diameter (lettuce 0.8 seed 2 with ground,
+/// cleaned: the running width from its 1-spacing base patch was 0.20
+/// against a stem diameter of 3.6, and the head, 9 leaf tips, failed the
+/// width-ratio gate at 12.3; ARI 0.309 → 0.516).
+const RW_FLOOR: f64 = 0.5;
+
 /// The up axis when none is given: the shape estimate `e` if its base is a
 /// cut stem end; otherwise the first of the signed principal and coordinate
 /// axes (best shape score first) whose base is, refined along the stem's
@@ -885,7 +892,11 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
             } else {
                 1.0
             };
-            let ratio = wc / rw;
+            // Against at least half the stem diameter: a base that is a
+            // small patch (a rosette whose short stem hides under the
+            // leaves on the ground, cleaned) gives a running width of about
+            // one spacing, against which every child is "too wide".
+            let ratio = wc / rw.max(RW_FLOOR * stem_d);
             if cosd < cos_gate || !(0.2..=4.0).contains(&ratio) {
                 return None;
             }
