@@ -1,5 +1,6 @@
 //! plantscan integration tests: one binary, one module per area.
 mod clean;
+mod common;
 mod io;
 mod mesh;
 mod segment_auto;

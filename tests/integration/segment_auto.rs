@@ -9,12 +9,7 @@ use plantscan_core::synth::{self, Similarity, Species, SynthOptions, SynthPlant}
 use plantscan_core::{Error, PointCloud};
 
 fn plant(species: Species, stage: f64, seed: u64, transform: Option<Similarity>) -> SynthPlant {
-    let mut o = SynthOptions::preset(species, stage).with_seed(seed);
-    o.target_points = Some(40_000);
-    o.ground = false;
-    o.holes = 4;
-    o.transform = transform;
-    synth::generate(&o).unwrap()
+    crate::common::synth_plant(species, stage, seed, 40_000, 4, transform)
 }
 
 /// (ARI over plant points, organ accuracy).
@@ -121,11 +116,7 @@ fn accuracy_per_species_with_known_up() {
 /// part walked as stem; 0.984 with the strip rule).
 #[test]
 fn maize_top_leaf_is_not_walked_as_stem() {
-    let mut o = SynthOptions::preset(Species::Maize, 0.3).with_seed(2);
-    o.target_points = Some(150_000);
-    o.ground = false;
-    o.holes = 6;
-    let p = synth::generate(&o).unwrap();
+    let p = crate::common::eval_plant(Species::Maize, 0.3, 2);
     let (ari, organ) = segment_and_score(&p, "maize 0.3 seed 2");
     assert!(organ >= 0.97, "organ accuracy {organ:.3}");
     assert!(ari >= 0.95, "ARI {ari:.3}");
@@ -179,11 +170,7 @@ fn raw_forty_thousand_points_keep_their_leaves_whole() {
         (Species::Maize, 0.3, 1, true),
         (Species::Chilli, 0.8, 2, false),
     ] {
-        let mut o = SynthOptions::preset(sp, stage).with_seed(seed);
-        o.target_points = Some(40_000);
-        o.ground = false;
-        o.holes = 6;
-        let p = synth::generate(&o).unwrap();
+        let p = crate::common::synth_plant(sp, stage, seed, 40_000, 6, None);
         let opts = AutoOptions {
             up: Some(p.truth.frame.up),
             ..Default::default()

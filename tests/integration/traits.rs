@@ -14,12 +14,7 @@ fn plant(
     transform: Option<Similarity>,
     holes: usize,
 ) -> SynthPlant {
-    let mut o = SynthOptions::preset(sp, stage).with_seed(seed);
-    o.target_points = Some(60_000);
-    o.ground = false;
-    o.holes = holes;
-    o.transform = transform;
-    synth::generate(&o).unwrap()
+    crate::common::synth_plant(sp, stage, seed, 60_000, holes, transform)
 }
 
 fn organs(p: &SynthPlant) -> Vec<u8> {
@@ -155,11 +150,7 @@ fn curled_leaf_length_within_two_percent() {
 /// corner (+50…+65 %). The flattened blade's symmetry axis finds the apex.
 #[test]
 fn crescent_lettuce_leaves_follow_the_symmetry_axis() {
-    let mut o = SynthOptions::preset(Species::Lettuce, 0.3).with_seed(2);
-    o.target_points = Some(150_000);
-    o.ground = false;
-    o.holes = 6;
-    let p = synth::generate(&o).unwrap();
+    let p = crate::common::eval_plant(Species::Lettuce, 0.3, 2);
     let organ = organs(&p);
     let mut input = TraitsInput::new(&p.cloud.positions, &organ, &p.leaf, p.truth.frame.up);
     input.scale_cm_per_unit = Some(1.0 / p.truth.frame.scale);
@@ -214,11 +205,7 @@ fn stem_height_of_young_stemmed_plants_within_three_percent() {
         (Species::Tomato, 1),
     ] {
         // The evaluation's density (150 000 points; traits_eval).
-        let mut o = SynthOptions::preset(sp, 0.3).with_seed(seed);
-        o.target_points = Some(150_000);
-        o.ground = false;
-        o.holes = 6;
-        let p = synth::generate(&o).unwrap();
+        let p = crate::common::eval_plant(sp, 0.3, seed);
         let t = traits_of(&p);
         let h = t.plant.stem_height.expect("stem height");
         let ape = 100.0 * (h - p.truth.stem_height).abs() / p.truth.stem_height;
@@ -242,11 +229,7 @@ fn stem_height_of_young_stemmed_plants_within_three_percent() {
 /// give a base on the axis and +2.5 %.
 #[test]
 fn young_lettuce_stem_base_on_the_axis() {
-    let mut o = SynthOptions::preset(Species::Lettuce, 0.3).with_seed(4);
-    o.target_points = Some(150_000);
-    o.ground = false;
-    o.holes = 6;
-    let p = synth::generate(&o).unwrap();
+    let p = crate::common::eval_plant(Species::Lettuce, 0.3, 4);
     let t = traits_of(&p);
     let b = nalgebra::Point3::from(t.plant.stem_base.expect("stem base"));
     let off = (b - p.truth.stem.base_model).norm() / p.truth.frame.scale;
