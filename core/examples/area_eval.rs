@@ -11,14 +11,13 @@
 //!     [--spn S] [--alpha A] [--coh C] [--nc N] [--trim T] [--cell C] [--gap DEG] [--encr R] [--tilt DEG]   (option overrides)
 //! ```
 
+mod common;
+use common::list;
+
 use std::time::Instant;
 
 use plantscan_core::mesh::{leaf_areas, AreaOptions};
 use plantscan_core::synth::{self, Species, SynthOptions};
-
-fn list<T: std::str::FromStr>(s: &str) -> Vec<T> {
-    s.split(',').filter_map(|x| x.trim().parse().ok()).collect()
-}
 
 fn mape(v: &[f64]) -> f64 {
     if v.is_empty() {

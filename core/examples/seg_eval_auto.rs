@@ -12,6 +12,8 @@
 //! `--dump DIR` writes `DIR/<species>-<stage>-<seed>.csv` (x, y, z, true
 //! organ, true leaf, predicted organ, predicted leaf) for viewing.
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::time::Instant;
 
@@ -29,28 +31,20 @@ struct Row {
     organ_acc: f64,
 }
 
-fn list<T: std::str::FromStr>(s: &str) -> Vec<T> {
-    s.split(',').filter_map(|x| x.trim().parse().ok()).collect()
-}
-
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let get = |name: &str| {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1).cloned())
-    };
-    let points: usize = get("--points")
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(150_000);
-    let seeds: Vec<u64> = get("--seeds").map_or(vec![1, 2, 3], |s| list(&s));
-    let stages: Vec<f64> = get("--stages").map_or(vec![0.3, 0.8], |s| list(&s));
-    let species: Vec<Species> = get("--species").map_or(Species::ALL.to_vec(), |s| list(&s));
-    let holes: usize = get("--holes").and_then(|s| s.parse().ok()).unwrap_or(6);
+    let args = common::Args::from_env();
+    let get = |name: &str| args.get(name);
+    let common::SetArgs {
+        points,
+        seeds,
+        stages,
+        species,
+        holes,
+    } = common::SetArgs::parse(&args);
     let frame = get("--frame").unwrap_or_else(|| "none".into());
-    let with_clean = args.iter().any(|a| a == "--clean");
-    let verbose = args.iter().any(|a| a == "--verbose");
-    let give_up = args.iter().any(|a| a == "--give-up");
+    let with_clean = args.has("--clean");
+    let verbose = args.has("--verbose");
+    let give_up = args.has("--give-up");
     println!(
         "{:<12} {:>5} {:>4} {:>8} {:>6} {:>6} {:>7} {:>8} {:>7} {:>6}",
         "species", "stage", "seed", "points", "leaves", "truth", "ARI", "organ%", "time s", "up°"

@@ -12,6 +12,8 @@
 //!     [--ring-fit] [--no-follow-blade]
 //! ```
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::time::Instant;
 
@@ -20,10 +22,6 @@ use plantscan_core::segment::auto::{segment, AutoOptions};
 use plantscan_core::segment::{ORGAN_LEAF, ORGAN_NONE, ORGAN_STEM};
 use plantscan_core::synth::{self, Species, SynthOptions};
 use plantscan_core::traits::{measure, PlantTraits, TraitsInput, TraitsOptions};
-
-fn list<T: std::str::FromStr>(s: &str) -> Vec<T> {
-    s.split(',').filter_map(|x| x.trim().parse().ok()).collect()
-}
 
 /// Absolute percentage errors collected for one species and labelling.
 #[derive(Default)]
@@ -190,32 +188,27 @@ fn print_table(title: &str, by: &BTreeMap<Species, Acc>) {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let get = |name: &str| {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1).cloned())
-    };
-    let points: usize = get("--points")
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(150_000);
-    let seeds: Vec<u64> = get("--seeds").map_or(vec![1, 2, 3], |s| list(&s));
-    let stages: Vec<f64> = get("--stages").map_or(vec![0.3, 0.8], |s| list(&s));
-    let species: Vec<Species> = get("--species").map_or(Species::ALL.to_vec(), |s| list(&s));
-    let holes: usize = get("--holes").and_then(|s| s.parse().ok()).unwrap_or(6);
-    let auto = !args.iter().any(|a| a == "--no-auto");
-    let verbose = args.iter().any(|a| a == "--verbose");
+    let args = common::Args::from_env();
+    let common::SetArgs {
+        points,
+        seeds,
+        stages,
+        species,
+        holes,
+    } = common::SetArgs::parse(&args);
+    let auto = !args.has("--no-auto");
+    let verbose = args.has("--verbose");
     let mut opts = TraitsOptions::default();
-    if args.iter().any(|a| a == "--geodesic-midrib") {
+    if args.has("--geodesic-midrib") {
         opts.midrib = plantscan_core::traits::Midrib::Geodesic;
     }
-    if args.iter().any(|a| a == "--no-flat") {
+    if args.has("--no-flat") {
         opts.flat_midrib = false;
     }
-    if args.iter().any(|a| a == "--no-follow-blade") {
+    if args.has("--no-follow-blade") {
         opts.attach_follow_blade = false;
     }
-    if args.iter().any(|a| a == "--ring-fit") {
+    if args.has("--ring-fit") {
         opts.stem_ring_fit = true;
     }
     println!(
