@@ -576,23 +576,37 @@ fn heaviest_chain(slice: &[u32], count: &[u32], succ: &[Vec<u32>]) -> Option<Vec
     let n = count.len();
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_unstable_by_key(|&c| std::cmp::Reverse(slice[c]));
-    let mut weight = vec![0u64; n];
-    let mut next = vec![usize::MAX; n];
-    for &c in &order {
-        let best = succ[c]
+    let up = |c: usize| {
+        succ[c]
             .iter()
             .map(|&s| s as usize)
-            .filter(|&s| slice[s] > slice[c])
-            .max_by_key(|&s| (weight[s], std::cmp::Reverse(s)));
+            .filter(move |&s| slice[s] > slice[c])
+    };
+    let mut weight = vec![0u64; n];
+    // Whether a piece or any piece above it forks (two or more pieces
+    // linked above it): the stem below its top node does, a petiole and the
+    // stem's apex stub above the top node do not.
+    let mut forks = vec![false; n];
+    for &c in &order {
+        let best = up(c).max_by_key(|&s| (weight[s], std::cmp::Reverse(s)));
         weight[c] = count[c] as u64 + best.map_or(0, |s| weight[s]);
-        next[c] = best.unwrap_or(usize::MAX);
+        forks[c] = up(c).count() >= 2 || up(c).any(|s| forks[s]);
     }
     let mut cur = (0..n)
         .filter(|&c| slice[c] == 0)
         .max_by_key(|&c| (weight[c], std::cmp::Reverse(c)))?;
     let mut chain = vec![cur];
-    while next[cur] != usize::MAX {
-        cur = next[cur];
+    loop {
+        // Above the top node (no continuation forks) the apex stub and the
+        // top leaf's petiole are left, and the petiole, longer, is heavier:
+        // there the largest next piece (the stub joins the stem's ring).
+        let next = if up(cur).any(|s| forks[s]) {
+            up(cur).max_by_key(|&s| (weight[s], std::cmp::Reverse(s)))
+        } else {
+            up(cur).max_by_key(|&s| (count[s], std::cmp::Reverse(s)))
+        };
+        let Some(next) = next else { break };
+        cur = next;
         chain.push(cur);
     }
     Some(chain)
@@ -714,9 +728,10 @@ mod tests {
         // Pieces: 0 the stem's bottom ring (slice 0); at slice 1 the ring
         // falls apart into two arcs (1, 2, 6 points each) beside the
         // petiole's first piece (3, 8 points); the arcs join again (4) and
-        // the stem goes on (6, 8); the petiole thins out (5, 7).
-        let slice = [0, 1, 1, 1, 2, 2, 3, 3, 4];
-        let count = [20, 6, 6, 8, 14, 4, 14, 3, 14];
+        // the stem goes on (6, 8) to the next node, where another petiole
+        // leaves (9); the first petiole thins out (5, 7).
+        let slice = [0, 1, 1, 1, 2, 2, 3, 3, 4, 4];
+        let count = [20, 6, 6, 8, 14, 4, 14, 3, 14, 5];
         let succ: Vec<Vec<u32>> = vec![
             vec![1, 2, 3],
             vec![4],
@@ -724,7 +739,8 @@ mod tests {
             vec![5],
             vec![6],
             vec![7],
-            vec![8],
+            vec![8, 9],
+            vec![],
             vec![],
             vec![],
         ];
@@ -735,6 +751,13 @@ mod tests {
             greedy_chain(&slice, &count, &succ).unwrap(),
             vec![0, 3, 5, 7]
         );
+        // Above the top node (nothing forks any more) the stub of the stem
+        // (10 points, 1 slice) and the top leaf's longer petiole (8, 6, 6):
+        // the petiole is heavier, the stub is the larger next piece.
+        let slice = [0, 1, 1, 2, 3];
+        let count = [20, 10, 8, 6, 6];
+        let succ: Vec<Vec<u32>> = vec![vec![1, 2], vec![], vec![3], vec![4], vec![]];
+        assert_eq!(heaviest_chain(&slice, &count, &succ).unwrap(), vec![0, 1]);
         // No bottom piece: no chain.
         assert!(heaviest_chain(&[1], &[5], &[vec![]]).is_none());
     }
