@@ -571,7 +571,9 @@ fn greedy_chain(slice: &[u32], count: &[u32], succ: &[Vec<u32>]) -> Option<Vec<u
 /// so at a node the petiole's first piece can hold more points than any
 /// one arc of the stem beside it, and a greedy step into the largest piece
 /// leaves the stem there; the stem above a node holds more points than any
-/// one petiole, so the heaviest path stays on it.
+/// one petiole, so the heaviest path stays on it. Not above the top node,
+/// where nothing forks any more: there the stem's apex stub is shorter than
+/// the top leaf's petiole, and the step is into the largest next piece.
 fn heaviest_chain(slice: &[u32], count: &[u32], succ: &[Vec<u32>]) -> Option<Vec<usize>> {
     let n = count.len();
     let mut order: Vec<usize> = (0..n).collect();
