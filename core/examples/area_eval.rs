@@ -12,7 +12,6 @@
 //! ```
 
 mod common;
-use common::list;
 
 use std::time::Instant;
 
@@ -28,52 +27,25 @@ fn mape(v: &[f64]) -> f64 {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let get = |k: &str| {
-        args.iter()
-            .position(|a| a == k)
-            .and_then(|i| args.get(i + 1).cloned())
-    };
-    let points: usize = get("--points")
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(100_000);
-    let seeds: Vec<u64> = get("--seeds").map(|s| list(&s)).unwrap_or(vec![1, 2]);
-    let species: Vec<Species> = get("--species")
-        .map(|s| list(&s))
-        .unwrap_or(Species::ALL.to_vec());
-    let holes: usize = get("--holes").and_then(|s| s.parse().ok()).unwrap_or(4);
-    let noise: f64 = get("--noise").and_then(|s| s.parse().ok()).unwrap_or(0.05);
-    let curl: f64 = get("--curl").and_then(|s| s.parse().ok()).unwrap_or(1.0);
-    let verbose = args.iter().any(|a| a == "--verbose");
+    let args = common::Args::from_env();
+    let points: usize = args.parse_or("--points", 100_000);
+    let seeds: Vec<u64> = args.list_or("--seeds", vec![1, 2]);
+    let species: Vec<Species> = args.list_or("--species", Species::ALL.to_vec());
+    let holes: usize = args.parse_or("--holes", 4);
+    let noise: f64 = args.parse_or("--noise", 0.05);
+    let curl: f64 = args.parse_or("--curl", 1.0);
+    let verbose = args.has("--verbose");
     let mut opts = AreaOptions::default();
     // Overrides for experiments (defaults = the library's).
-    if let Some(v) = get("--spn").and_then(|s| s.parse().ok()) {
-        opts.poisson.samples_per_node = v;
-    }
-    if let Some(v) = get("--alpha").and_then(|s| s.parse().ok()) {
-        opts.poisson.point_weight = v;
-    }
-    if let Some(v) = get("--coh").and_then(|s| s.parse().ok()) {
-        opts.poisson.fine_coherence = v;
-    }
-    if let Some(v) = get("--nc").and_then(|s| s.parse().ok()) {
-        opts.poisson.noise_cells = v;
-    }
-    if let Some(v) = get("--trim").and_then(|s| s.parse().ok()) {
-        opts.trim.threshold = v;
-    }
-    if let Some(v) = get("--gap").and_then(|s| s.parse().ok()) {
-        opts.enclosed_gap_deg = v;
-    }
-    if let Some(v) = get("--encr").and_then(|s| s.parse().ok()) {
-        opts.enclosed_radius = v;
-    }
-    if let Some(v) = get("--tilt").and_then(|s| s.parse().ok()) {
-        opts.enclosed_max_tilt_deg = v;
-    }
-    if let Some(v) = get("--cell").and_then(|s| s.parse().ok()) {
-        opts.cell_spacing = v;
-    }
+    args.set("--spn", &mut opts.poisson.samples_per_node);
+    args.set("--alpha", &mut opts.poisson.point_weight);
+    args.set("--coh", &mut opts.poisson.fine_coherence);
+    args.set("--nc", &mut opts.poisson.noise_cells);
+    args.set("--trim", &mut opts.trim.threshold);
+    args.set("--gap", &mut opts.enclosed_gap_deg);
+    args.set("--encr", &mut opts.enclosed_radius);
+    args.set("--tilt", &mut opts.enclosed_max_tilt_deg);
+    args.set("--cell", &mut opts.cell_spacing);
     println!(
         "area_eval: {points} points/plant, seeds {seeds:?}, holes {holes}, noise {noise} cm, curl {curl}"
     );

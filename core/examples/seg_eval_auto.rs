@@ -33,7 +33,6 @@ struct Row {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = common::Args::from_env();
-    let get = |name: &str| args.get(name);
     let common::SetArgs {
         points,
         seeds,
@@ -41,7 +40,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         species,
         holes,
     } = common::SetArgs::parse(&args);
-    let frame = get("--frame").unwrap_or_else(|| "none".into());
+    let frame = args.get("--frame").unwrap_or_else(|| "none".into());
     let with_clean = args.has("--clean");
     let verbose = args.has("--verbose");
     let give_up = args.has("--give-up");
@@ -79,24 +78,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 };
                 let t = Instant::now();
                 let mut ao = AutoOptions::default();
-                if let Some(b) = get("--bin").and_then(|s| s.parse().ok()) {
-                    ao.bin_width = b;
-                }
-                if let Some(b) = get("--window").and_then(|s| s.parse().ok()) {
-                    ao.bin_window = b;
-                }
-                if let Some(b) = get("--apex").and_then(|s| s.parse().ok()) {
-                    ao.apex_max = b;
-                }
-                if let Some(b) = get("--crumb").and_then(|s| s.parse().ok()) {
-                    ao.min_leaf_fraction = b;
-                }
-                if let Some(b) = get("--split").and_then(|s| s.parse().ok()) {
-                    ao.split_ratio = b;
-                }
-                if let Some(b) = get("--resplit").and_then(|s| s.parse().ok()) {
-                    ao.resplit_angle = b;
-                }
+                args.set("--bin", &mut ao.bin_width);
+                args.set("--window", &mut ao.bin_window);
+                args.set("--apex", &mut ao.apex_max);
+                args.set("--crumb", &mut ao.min_leaf_fraction);
+                args.set("--split", &mut ao.split_ratio);
+                args.set("--resplit", &mut ao.resplit_angle);
                 if give_up {
                     ao.up = Some(plant.truth.frame.up);
                 }
@@ -146,7 +133,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     dt,
                     up_err
                 );
-                if let Some(dir) = get("--dump") {
+                if let Some(dir) = args.get("--dump") {
                     use std::io::Write;
                     std::fs::create_dir_all(&dir)?;
                     let f = std::fs::File::create(format!("{dir}/{sp}-{stage}-{seed}.csv"))?;

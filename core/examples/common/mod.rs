@@ -33,6 +33,14 @@ impl Args {
         self.get(name).map_or(default, |s| list(&s))
     }
 
+    /// Overwrites `field` with the value after `name`, when given and
+    /// parsable (experiment overrides of library defaults).
+    pub fn set<T: FromStr>(&self, name: &str, field: &mut T) {
+        if let Some(v) = self.get(name).and_then(|s| s.parse().ok()) {
+            *field = v;
+        }
+    }
+
     /// Whether the flag `name` is present.
     pub fn has(&self, name: &str) -> bool {
         self.0.iter().any(|a| a == name)
