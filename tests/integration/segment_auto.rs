@@ -1,7 +1,7 @@
 //! `segment::auto`: accuracy per species on small synthetic plants,
 //! invariance under similarity transforms and y-up, degenerate inputs.
 
-use plantscan_core::clean::{clean, CleanOptions};
+use plantscan_core::clean::{clean, estimate_up_from_shape, CleanOptions};
 use plantscan_core::metrics::adjusted_rand_index;
 use plantscan_core::segment::auto::{segment, segment_points, AutoOptions};
 use plantscan_core::segment::{Segmentation, ORGAN_LEAF, ORGAN_NONE, ORGAN_STEM};
@@ -310,6 +310,72 @@ fn nan_points_and_no_plant_give_clear_results() {
     let s = segment_points(&line, &AutoOptions::default()).unwrap();
     check_consistency(&s, line.len());
     assert_eq!(s.leaf_count(), 0);
+}
+
+/// Angle (degrees) between the up axis `s` estimated and the truth.
+fn up_error(p: &SynthPlant, s: &Segmentation) -> f64 {
+    let u = p.truth.frame.up;
+    let dot = s.parameters["up_x"] * u.x + s.parameters["up_y"] * u.y + s.parameters["up_z"] * u.z;
+    dot.clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+/// A young chilli is about as wide as tall, and its shape-based up estimate
+/// leans off the stem (at the evaluation density: 12.9°, and 24° on the
+/// working points; 8 of the plant's 9 auto leaves were then right); a
+/// lettuce is near round, and its estimate can come out upside down
+/// (171°, 178°). Neither estimate's base is a cut stem end, and auto then
+/// also tries tilts of the estimate and its reverse.
+#[test]
+fn up_axis_of_a_bushy_young_plant_and_a_round_head() {
+    let cases = [
+        (Species::Chilli, 0.3, 1, None, true),
+        (Species::Chilli, 0.3, 1, Some(Similarity::random(101)), true),
+        (Species::Lettuce, 0.3, 1, None, false),
+        (
+            Species::Lettuce,
+            0.8,
+            2,
+            Some(Similarity::random(102)),
+            false,
+        ),
+    ];
+    for (sp, stage, seed, frame, dense) in cases {
+        let p = if dense {
+            let mut o = SynthOptions::preset(sp, stage).with_seed(seed);
+            o.target_points = Some(crate::common::EVAL_POINTS);
+            o.holes = crate::common::EVAL_HOLES;
+            o.ground = false;
+            o.transform = frame;
+            synth::generate(&o).unwrap()
+        } else {
+            plant(sp, stage, seed, frame)
+        };
+        let u = p.truth.frame.up;
+        let shape = estimate_up_from_shape(&p.cloud.positions).unwrap();
+        let shape_err = shape.up.dot(&u).clamp(-1.0, 1.0).acos().to_degrees();
+        let s = segment(&p.cloud, &AutoOptions::default()).unwrap();
+        let err = up_error(&p, &s);
+        eprintln!(
+            "{sp} {stage} seed {seed} frame {:?}: shape estimate {shape_err:.1} deg off, auto {err:.1} deg, {} leaves, notes {:?}",
+            frame.map(|f| f.scale),
+            s.leaf_count(),
+            s.notes
+        );
+        // Measured: chilli 2.7 / 2.9 deg (the stem leans 0-5 deg), lettuce
+        // 2.9 / 5.5 deg (before: 24 / 14.5 / 171 / 178).
+        assert!(
+            shape_err > 10.0,
+            "{sp} {stage} seed {seed}: not a hard case"
+        );
+        assert!(err < 8.0, "{sp} {stage} seed {seed}: up error {err:.1} deg");
+        if sp == Species::Chilli {
+            assert_eq!(
+                s.leaf_count(),
+                p.truth.leaves.len(),
+                "{sp} {stage} seed {seed}"
+            );
+        }
+    }
 }
 
 /// Maize's arching leaves fool the shape-based up estimate (it was 120–130°

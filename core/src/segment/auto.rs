@@ -41,6 +41,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::time::Instant;
 
 use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
 
 use super::{LeafInfo, Segmentation, ORGAN_LEAF, ORGAN_NONE, ORGAN_STEM};
 use crate::cloud::PointCloud;
@@ -390,10 +391,27 @@ const TUBE_ISO: f64 = 0.45;
 /// width-ratio gate at 12.3; ARI 0.309 → 0.516).
 const RW_FLOOR: f64 = 0.5;
 
+/// Tilts (degrees) of the shape's up estimate tried by [`choose_up`] when
+/// its base is no stem end.
+const CONE_TILTS_DEG: [f64; 3] = [10.0, 20.0, 30.0];
+/// Azimuths per tilt in [`choose_up`].
+const CONE_AZIMUTHS: usize = 8;
+
 /// The up axis when none is given: the shape estimate `e` if its base is a
-/// cut stem end; otherwise the first of the signed principal and coordinate
-/// axes (best shape score first) whose base is, refined along the stem's
-/// bottom; otherwise `e` as it is.
+/// cut stem end; otherwise, of the candidates — `e` tilted by
+/// [`CONE_TILTS_DEG`], `-e` and its tilts, the signed principal and
+/// coordinate axes more than 30° from `e` — the one whose base looks most
+/// like a stem end (highest ring score, at least [`RING_MIN`]), refined
+/// along the stem's bottom; otherwise `e` as it is.
+///
+/// The cone: a young bushy plant (chilli 0.3) is about as wide as tall, and
+/// its shape estimate leans 6-25° off the stem, where the lowest point is a
+/// leaf's edge, not the stem's cut end; `-e`: a lettuce head is near round,
+/// and its estimate came out upside down (147-179°) on 4 of 12 plants.
+/// Measured (`seg_eval_auto --seeds 1,2,3`, up estimated, identity frame):
+/// chilli ARI 0.958 → 0.988 and leaf count exact 83 → 100 %, lettuce ARI
+/// 0.591 → 0.620 and organ accuracy 88.7 → 92.9 %, the others within
+/// 0.001.
 fn choose_up(
     wp: &[Point3<f64>],
     g: &graph::Graph,
@@ -411,6 +429,30 @@ fn choose_up(
     }
     let pca = crate::geometry::Pca::fit(wp.iter())?;
     let mut best: Option<(f64, Vector3<f64>, Base)> = None;
+    // Tilts of the shape estimate (a bushy young plant's shape leans it by
+    // 6-25 degrees), its reverse and the reverse's tilts (a round lettuce
+    // head's came out upside down), then the principal and coordinate axes.
+    let helper = if e.up.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let e1 = e.up.cross(&helper).normalize();
+    let e2 = e.up.cross(&e1);
+    let mut cands: Vec<Vector3<f64>> = Vec::new();
+    for sign in [1.0, -1.0] {
+        let u = e.up * sign;
+        if sign < 0.0 {
+            cands.push(u);
+        }
+        for tilt in CONE_TILTS_DEG {
+            let t = tilt.to_radians();
+            for k in 0..CONE_AZIMUTHS {
+                let az = std::f64::consts::TAU * k as f64 / CONE_AZIMUTHS as f64;
+                cands.push(u * t.cos() + (e1 * az.cos() + e2 * az.sin()) * t.sin());
+            }
+        }
+    }
     for a in pca
         .axes
         .iter()
@@ -421,44 +463,26 @@ fn choose_up(
             if d.dot(&e.up) > 30f64.to_radians().cos() {
                 continue;
             }
-            let Some(b) = find_base(wp, g, &d, spacing, false) else {
-                continue;
-            };
-            if b.ring > best.as_ref().map_or(RING_MIN, |x| x.0) {
-                best = Some((b.ring, d, b));
-            }
+            cands.push(d);
+        }
+    }
+    // Independent candidates, scored in parallel; the first best wins (the
+    // result does not depend on the thread count).
+    let bases: Vec<Option<Base>> = cands
+        .par_iter()
+        .map(|d| find_base(wp, g, d, spacing, false))
+        .collect();
+    for (d, b) in cands.into_iter().zip(bases) {
+        let Some(b) = b else {
+            continue;
+        };
+        if b.ring > best.as_ref().map_or(RING_MIN, |x| x.0) {
+            best = Some((b.ring, d, b));
         }
     }
     match best {
         Some((ring, d, _)) => {
-            // Refine along the stem bottom, twice: the direction from the
-            // centroid of the points within 3 base radii (geodesically) of
-            // the base to that of the points 3–6 radii away.
-            let mut up = d;
-            for _ in 0..2 {
-                let b0 = find_base(wp, g, &up, spacing, false)?;
-                let r = b0.radius.max(spacing);
-                let (dist, _) = graph::dijkstra(g, &b0.sources, None);
-                let (mut c1, mut n1, mut c2, mut n2) =
-                    (Vector3::zeros(), 0usize, Vector3::zeros(), 0usize);
-                for (i, &t) in dist.iter().enumerate() {
-                    if t <= 3.0 * r {
-                        c1 += wp[i].coords;
-                        n1 += 1;
-                    } else if t <= 6.0 * r {
-                        c2 += wp[i].coords;
-                        n2 += 1;
-                    }
-                }
-                if n1 == 0 || n2 == 0 {
-                    break;
-                }
-                let ax = c2 / n2 as f64 - c1 / n1 as f64;
-                if ax.norm() <= 0.0 || ax.normalize().dot(&d) < 45f64.to_radians().cos() {
-                    break;
-                }
-                up = ax.normalize();
-            }
+            let up = refine_along_stem(wp, g, spacing, d);
             let base = find_base(wp, g, &up, spacing, false)?;
             notes.push(format!(
                 "shape-based up axis rejected (its base is no stem end, ring {:.2}); \
@@ -475,6 +499,44 @@ fn choose_up(
             Some((e.up, first))
         }
     }
+}
+
+/// `d` refined along the stem bottom, twice: the direction from the
+/// centroid of the points within 3 base radii (geodesically) of the base to
+/// that of the points 3–6 radii away (kept within 45° of `d`).
+fn refine_along_stem(
+    wp: &[Point3<f64>],
+    g: &graph::Graph,
+    spacing: f64,
+    d: Vector3<f64>,
+) -> Vector3<f64> {
+    let mut up = d;
+    for _ in 0..2 {
+        let Some(b0) = find_base(wp, g, &up, spacing, false) else {
+            break;
+        };
+        let r = b0.radius.max(spacing);
+        let (dist, _) = graph::dijkstra(g, &b0.sources, None);
+        let (mut c1, mut n1, mut c2, mut n2) = (Vector3::zeros(), 0usize, Vector3::zeros(), 0usize);
+        for (i, &t) in dist.iter().enumerate() {
+            if t <= 3.0 * r {
+                c1 += wp[i].coords;
+                n1 += 1;
+            } else if t <= 6.0 * r {
+                c2 += wp[i].coords;
+                n2 += 1;
+            }
+        }
+        if n1 == 0 || n2 == 0 {
+            break;
+        }
+        let ax = c2 / n2 as f64 - c1 / n1 as f64;
+        if ax.norm() <= 0.0 || ax.normalize().dot(&d) < 45f64.to_radians().cos() {
+            break;
+        }
+        up = ax.normalize();
+    }
+    up
 }
 
 /// Per-slice statistics of one branch in one bin.
