@@ -209,10 +209,7 @@ fn invariant_under_similarity_and_y_up() {
         let s = segment(&p.cloud, &AutoOptions::default()).unwrap();
         check_consistency(&s, p.cloud.len());
         let (ari, organ) = score(&p, &s);
-        let u = p.truth.frame.up;
-        let dot =
-            s.parameters["up_x"] * u.x + s.parameters["up_y"] * u.y + s.parameters["up_z"] * u.z;
-        let up_err = dot.clamp(-1.0, 1.0).acos().to_degrees();
+        let up_err = up_error(&p, &s);
         eprintln!(
             "frame {:?}: ARI {ari:.3} organ {organ:.3} leaves {} up error {up_err:.1} deg",
             f.map(|s| s.scale),
@@ -320,10 +317,9 @@ fn up_error(p: &SynthPlant, s: &Segmentation) -> f64 {
 }
 
 /// A young chilli is about as wide as tall, and its shape-based up estimate
-/// leans off the stem (at the evaluation density: 12.9°, and 24° on the
-/// working points; 8 of the plant's 9 auto leaves were then right); a
-/// lettuce is near round, and its estimate can come out upside down
-/// (171°, 178°). Neither estimate's base is a cut stem end, and auto then
+/// leans off the stem (seed 1 at the evaluation density: 12.9°; auto then
+/// read 24° and 9 leaves for 8); a lettuce is near round, and its estimate
+/// can come out upside down (171°, 178°). Neither estimate's base is a cut stem end, and auto then
 /// also tries tilts of the estimate and its reverse.
 #[test]
 fn up_axis_of_a_bushy_young_plant_and_a_round_head() {
@@ -341,12 +337,14 @@ fn up_axis_of_a_bushy_young_plant_and_a_round_head() {
     ];
     for (sp, stage, seed, frame, dense) in cases {
         let p = if dense {
-            let mut o = SynthOptions::preset(sp, stage).with_seed(seed);
-            o.target_points = Some(crate::common::EVAL_POINTS);
-            o.holes = crate::common::EVAL_HOLES;
-            o.ground = false;
-            o.transform = frame;
-            synth::generate(&o).unwrap()
+            crate::common::synth_plant(
+                sp,
+                stage,
+                seed,
+                crate::common::EVAL_POINTS,
+                crate::common::EVAL_HOLES,
+                frame,
+            )
         } else {
             plant(sp, stage, seed, frame)
         };
@@ -361,8 +359,8 @@ fn up_axis_of_a_bushy_young_plant_and_a_round_head() {
             s.leaf_count(),
             s.notes
         );
-        // Measured: chilli 2.7 / 2.9 deg (the stem leans 0-5 deg), lettuce
-        // 2.9 / 5.5 deg (before: 24 / 14.5 / 171 / 178).
+        // Measured: chilli 2.7 / 2.9 deg (the stem leans 0-5 deg; before
+        // the tilts 24 / 14.5), lettuce 2.9 / 5.5 deg.
         assert!(
             shape_err > 10.0,
             "{sp} {stage} seed {seed}: not a hard case"
@@ -391,9 +389,7 @@ fn maize_up_axis_from_the_stem_end_in_any_frame() {
         let p = plant(Species::Maize, 0.3, seed, frame);
         let s = segment(&p.cloud, &AutoOptions::default()).unwrap();
         let u = p.truth.frame.up;
-        let dot =
-            s.parameters["up_x"] * u.x + s.parameters["up_y"] * u.y + s.parameters["up_z"] * u.z;
-        let err = dot.clamp(-1.0, 1.0).acos().to_degrees();
+        let err = up_error(&p, &s);
         let (ari, _) = score(&p, &s);
         let known = AutoOptions {
             up: Some(u),
