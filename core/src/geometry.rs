@@ -303,8 +303,64 @@ pub fn ransac_plane(points: &[Point3<f64>], opts: &RansacPlaneOptions) -> Option
     })
 }
 
+/// Two unit vectors that, with the unit `n`, form a right-handed
+/// orthonormal frame `(e1, e2, n)`: `e1 = n × a` normalised (`a` the x axis,
+/// or y when `n` is near x) and `e2 = n × e1`.
+pub fn perpendicular_basis(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let a = if n.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let e1 = n.cross(&a).normalize();
+    (e1, n.cross(&e1))
+}
+
+/// Unit directions on cones around the unit `axis`: for each tilt (degrees)
+/// `azimuths` directions evenly spaced around it, in tilt order.
+pub fn cone_directions(
+    axis: &Vector3<f64>,
+    tilts_deg: &[f64],
+    azimuths: usize,
+) -> Vec<Vector3<f64>> {
+    let (e1, e2) = perpendicular_basis(axis);
+    let mut out = Vec::with_capacity(tilts_deg.len() * azimuths);
+    for &tilt in tilts_deg {
+        let t = tilt.to_radians();
+        for k in 0..azimuths {
+            let phi = std::f64::consts::TAU * k as f64 / azimuths as f64;
+            out.push((axis * t.cos() + (e1 * phi.cos() + e2 * phi.sin()) * t.sin()).normalize());
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn cone_directions_are_unit_at_their_tilts_and_evenly_spread() {
+        for axis in [
+            Vector3::z(),
+            Vector3::x(),
+            Vector3::new(1.0, -2.0, 0.5).normalize(),
+        ] {
+            let (e1, e2) = perpendicular_basis(&axis);
+            assert!(e1.dot(&axis).abs() < 1e-12 && e2.dot(&axis).abs() < 1e-12);
+            assert!((e1.norm() - 1.0).abs() < 1e-12 && (e2.norm() - 1.0).abs() < 1e-12);
+            assert!((e1.cross(&e2) - axis).norm() < 1e-12);
+            let d = cone_directions(&axis, &[10.0, 30.0], 8);
+            assert_eq!(d.len(), 16);
+            for (i, v) in d.iter().enumerate() {
+                let tilt = if i < 8 { 10.0 } else { 30.0 };
+                assert!((v.norm() - 1.0).abs() < 1e-12);
+                assert!((v.dot(&axis).acos().to_degrees() - tilt).abs() < 1e-9);
+            }
+            // Neighbours on a ring are 45° apart around the axis.
+            let lat = |v: &Vector3<f64>| (v - axis * v.dot(&axis)).normalize();
+            assert!((lat(&d[0]).dot(&lat(&d[1])).acos().to_degrees() - 45.0).abs() < 1e-9);
+        }
+    }
     use super::*;
 
     #[test]

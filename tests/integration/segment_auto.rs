@@ -319,8 +319,9 @@ fn up_error(p: &SynthPlant, s: &Segmentation) -> f64 {
 /// A young chilli is about as wide as tall, and its shape-based up estimate
 /// leans off the stem (seed 1 at the evaluation density: 12.9°; auto then
 /// read 24° and 9 leaves for 8); a lettuce is near round, and its estimate
-/// can come out upside down (171°, 178°). Neither estimate's base is a cut stem end, and auto then
-/// also tries tilts of the estimate and its reverse.
+/// can come out upside down (171°, 178°). Neither estimate's base is a cut
+/// stem end, and auto then also tries tilts of the estimate and its
+/// reverse.
 #[test]
 fn up_axis_of_a_bushy_young_plant_and_a_round_head() {
     let cases = [

@@ -404,13 +404,7 @@ fn evaluate(
     let ups: Vec<usize> = (0..sp.len()).filter(|&k| is_above(k)).collect();
     // In-plane coordinates.
     let nrm = plane.normal;
-    let a = if nrm.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let u = nrm.cross(&a).normalize();
-    let v = nrm.cross(&u);
+    let (u, v) = crate::geometry::perpendicular_basis(&nrm);
     let uv = |k: usize| [sp[k].coords.dot(&u), sp[k].coords.dot(&v)];
     let median = |mut x: Vec<f64>| {
         x.sort_unstable_by(f64::total_cmp);

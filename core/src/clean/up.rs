@@ -143,23 +143,7 @@ pub fn estimate_up_from_shape(points: &[Point3<f64>]) -> Option<UpEstimate> {
     let mut scored = score_all(&cands);
     let &(_, coarse) = scored.iter().max_by(|a, b| a.0.total_cmp(&b.0))?;
     // Finer directions around the best: rings at 3, 6 and 9 degrees.
-    let a = if coarse.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let (e1, e2) = {
-        let e1 = coarse.cross(&a).normalize();
-        (e1, coarse.cross(&e1))
-    };
-    let mut fine = Vec::new();
-    for ring in 1..=3 {
-        let t = (3.0 * ring as f64).to_radians();
-        for k in 0..12 {
-            let phi = k as f64 * std::f64::consts::PI / 6.0;
-            fine.push((coarse * t.cos() + (e1 * phi.cos() + e2 * phi.sin()) * t.sin()).normalize());
-        }
-    }
+    let fine = crate::geometry::cone_directions(&coarse, &[3.0, 6.0, 9.0], 12);
     scored.extend(score_all(&fine));
     let &(best, dir) = scored.iter().max_by(|a, b| a.0.total_cmp(&b.0))?;
     let runner = scored

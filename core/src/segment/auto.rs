@@ -46,6 +46,7 @@ use rayon::prelude::*;
 use super::{LeafInfo, Segmentation, ORGAN_LEAF, ORGAN_NONE, ORGAN_STEM};
 use crate::cloud::PointCloud;
 use crate::error::{Error, Result};
+use crate::geometry::{cone_directions, perpendicular_basis};
 use graph::NONE;
 
 /// Options of [`segment`]. The defaults need no tuning per plant: every
@@ -327,14 +328,7 @@ fn ring_score(wp: &[Point3<f64>], sel: &[u32], up: &Vector3<f64>) -> (f64, f64) 
     if sel.len() < 8 {
         return (0.0, 0.0);
     }
-    let a = up
-        .cross(&if up.x.abs() < 0.9 {
-            Vector3::x()
-        } else {
-            Vector3::y()
-        })
-        .normalize();
-    let b = up.cross(&a);
+    let (a, b) = perpendicular_basis(up);
     let q: Vec<(f64, f64)> = sel
         .iter()
         .map(|&i| {
@@ -432,27 +426,9 @@ fn choose_up(
     // Tilts of the shape estimate (a bushy young plant's shape leans it by
     // 6-25 degrees), its reverse and the reverse's tilts (a round lettuce
     // head's came out upside down), then the principal and coordinate axes.
-    let helper = if e.up.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let e1 = e.up.cross(&helper).normalize();
-    let e2 = e.up.cross(&e1);
-    let mut cands: Vec<Vector3<f64>> = Vec::new();
-    for sign in [1.0, -1.0] {
-        let u = e.up * sign;
-        if sign < 0.0 {
-            cands.push(u);
-        }
-        for tilt in CONE_TILTS_DEG {
-            let t = tilt.to_radians();
-            for k in 0..CONE_AZIMUTHS {
-                let az = std::f64::consts::TAU * k as f64 / CONE_AZIMUTHS as f64;
-                cands.push(u * t.cos() + (e1 * az.cos() + e2 * az.sin()) * t.sin());
-            }
-        }
-    }
+    let mut cands = cone_directions(&e.up, &CONE_TILTS_DEG, CONE_AZIMUTHS);
+    cands.push(-e.up);
+    cands.extend(cone_directions(&-e.up, &CONE_TILTS_DEG, CONE_AZIMUTHS));
     for a in pca
         .axes
         .iter()

@@ -907,13 +907,7 @@ fn section(
     t: &Vector3<f64>,
     up: &Vector3<f64>,
 ) -> Option<Section> {
-    let helper = if t.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let u1 = t.cross(&helper).normalize();
-    let u2 = t.cross(&u1);
+    let (u1, u2) = crate::geometry::perpendicular_basis(t);
     let q: Vec<Vector2<f64>> = idx
         .iter()
         .map(|&i| {

@@ -884,13 +884,7 @@ fn ring_centre(
     if idx.len() < 8 {
         return None;
     }
-    let helper = if up.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let e1 = up.cross(&helper).normalize();
-    let e2 = up.cross(&e1);
+    let (e1, e2) = crate::geometry::perpendicular_basis(up);
     // Solve x² + y² = a x + b y + d in the least-squares sense.
     let mut m = nalgebra::Matrix3::<f64>::zeros();
     let mut rhs = Vector3::zeros();
