@@ -1,7 +1,7 @@
 //! Evaluation of `traits::measure` over the synthetic set (species × stage
 //! × seed, curled leaves, noise and occlusion holes): leaf length and
 //! width MAPE of the default method and of the thesis formulas side by side
-//! on the same leaves, stem height and plant height MAPE, leaf count — with
+//! on the same leaves, stem height, stem diameter and plant height MAPE, leaf count — with
 //! the TRUE segmentation, and for information with `segment::auto` labels
 //! (leaves matched to the truth by `metrics::match_instances`).
 //!
@@ -32,6 +32,7 @@ struct Acc {
     wid_t: Vec<f64>,
     chord: Vec<f64>,
     stem: Vec<f64>,
+    diam: Vec<f64>,
     height: Vec<f64>,
     count_ok: Vec<bool>,
     leaves_truth: usize,
@@ -117,6 +118,8 @@ fn score(
     }
     acc.stem
         .push(ape(traits.plant.stem_height, truth.stem_height).unwrap_or(100.0));
+    acc.diam
+        .push(ape(traits.plant.stem_diameter, 2.0 * truth.stem.radius_base).unwrap_or(100.0));
     acc.height
         .push(ape(traits.plant.plant_height, truth.plant_height).unwrap_or(100.0));
     acc.count_ok
@@ -127,7 +130,7 @@ fn print_table(title: &str, by: &BTreeMap<Species, Acc>) {
     println!();
     println!("{title}");
     println!(
-        "{:<12} {:>6} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7} {:>8}",
+        "{:<12} {:>6} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7} {:>8}",
         "species",
         "plants",
         "leaves",
@@ -137,6 +140,7 @@ fn print_table(title: &str, by: &BTreeMap<Species, Acc>) {
         "W thes%",
         "chord%",
         "stem%",
+        "diam%",
         "height%",
         "count%",
         "time s"
@@ -144,7 +148,7 @@ fn print_table(title: &str, by: &BTreeMap<Species, Acc>) {
     let mut all = Acc::default();
     let row = |name: &str, a: &Acc| {
         println!(
-            "{:<12} {:>6} {:>7} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>7.0} {:>8.3}",
+            "{:<12} {:>6} {:>7} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>7.0} {:>8.3}",
             name,
             a.stem.len(),
             format!("{}/{}", a.leaves_matched, a.leaves_truth),
@@ -154,6 +158,7 @@ fn print_table(title: &str, by: &BTreeMap<Species, Acc>) {
             mean(&a.wid_t),
             mean(&a.chord),
             mean(&a.stem),
+            mean(&a.diam),
             mean(&a.height),
             100.0 * a.count_ok.iter().filter(|&&b| b).count() as f64 / a.count_ok.len().max(1) as f64,
             mean(&a.time),
@@ -167,6 +172,7 @@ fn print_table(title: &str, by: &BTreeMap<Species, Acc>) {
         all.wid_t.extend(&a.wid_t);
         all.chord.extend(&a.chord);
         all.stem.extend(&a.stem);
+        all.diam.extend(&a.diam);
         all.height.extend(&a.height);
         all.count_ok.extend(&a.count_ok);
         all.time.extend(&a.time);
@@ -250,7 +256,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let acc = by_true.entry(sp).or_default();
                 acc.time.push(dt);
                 println!(
-                    "{:<12} stage {:.1} seed {} pts {:>7} leaves {:>2} stem {:>7.3}/{:>7.3} cm height {:>7.3}/{:>7.3} cm  {:.3} s",
+                    "{:<12} stage {:.1} seed {} pts {:>7} leaves {:>2} stem {:>7.3}/{:>7.3} cm diam {:>6.3}/{:>6.3} cm height {:>7.3}/{:>7.3} cm  {:.3} s",
                     sp.name(),
                     stage,
                     seed,
@@ -258,6 +264,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     tr.plant.leaf_count,
                     tr.plant.stem_height.unwrap_or(f64::NAN),
                     truth.stem_height,
+                    tr.plant.stem_diameter.unwrap_or(f64::NAN),
+                    2.0 * truth.stem.radius_base,
                     tr.plant.plant_height.unwrap_or(f64::NAN),
                     truth.plant_height,
                     dt

@@ -389,6 +389,7 @@ pub fn plant_columns(u: &str) -> Vec<String> {
         format!("stem_height_{u}"),
         format!("stem_height_straight_{u}"),
         format!("stem_length_{u}"),
+        format!("stem_diameter_{u}"),
         format!("plant_height_{u}"),
         format!("top_above_ground_{u}"),
         "leaf_count".into(),
@@ -403,6 +404,7 @@ pub fn plant_values(t: &PlantTraits) -> Vec<String> {
         num(p.stem_height),
         num(p.stem_height_straight),
         num(p.stem_length),
+        num(p.stem_diameter),
         num(p.plant_height),
         num(p.top_above_ground),
         p.leaf_count.to_string(),
@@ -468,7 +470,7 @@ pub fn traits_csv(t: &PlantTraits) -> String {
             l.holes.to_string(),
             l.partial.to_string(),
         ];
-        row.extend(std::iter::repeat_n(String::new(), 7));
+        row.extend(std::iter::repeat_n(String::new(), plant_columns(u).len()));
         let _ = writeln!(s, "{}", row.join(","));
     }
     s

@@ -20,6 +20,7 @@ PLANT_KEYS = (
     "stem_height",
     "stem_height_straight",
     "stem_length",
+    "stem_diameter",
     "plant_height",
     "top_above_ground",
     "leaf_count",

@@ -243,6 +243,28 @@ fn young_lettuce_stem_base_on_the_axis() {
     assert!(ape < 6.0, "stem height {ape:.2} %");
 }
 
+/// Stem diameter at the base from the stem tube's hollow circles. A
+/// mature cauliflower's thick stem is sparse (40–170 points per 0.5 cm)
+/// and ringed by petioles: the centreline's own ring radius read 0.95 cm
+/// for 1.53 (a diameter 38 % short); the hollow circles read it within
+/// 0.1 %. A young chilli's thin stem (radius 0.19 cm) carries noise of a
+/// quarter of its radius: +6 %.
+#[test]
+fn stem_diameter_of_a_thick_sparse_stem_and_a_thin_noisy_one() {
+    for (sp, stage, seed, tol) in [
+        (Species::Cauliflower, 0.8, 2, 3.0),
+        (Species::Chilli, 0.3, 1, 10.0),
+    ] {
+        let p = crate::common::eval_plant(sp, stage, seed);
+        let t = traits_of(&p);
+        let d = t.plant.stem_diameter.expect("stem diameter");
+        let truth = 2.0 * p.truth.stem.radius_base;
+        let ape = 100.0 * (d - truth).abs() / truth;
+        eprintln!("{sp:?} {stage} {seed}: diameter {d:.3} vs {truth:.3} cm ({ape:.2} %)");
+        assert!(ape < tol, "{sp:?}: stem diameter {d:.3} vs {truth:.3} cm");
+    }
+}
+
 /// A sparse tomato (30 000 points with the ground: ~10–20 stem points per
 /// slice; the plant of `cli/tests/colmap.rs`'s synthetic workspace): its
 /// stem's slices fall apart into arcs, and at a node the petiole's first

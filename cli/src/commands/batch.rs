@@ -383,10 +383,11 @@ fn process(item: &Item, a: &Args, options: &Value) -> Outcome {
 
 /// Plant trait keys of `traits.json` in summary column order (names as in
 /// [`report::plant_columns`] without the unit suffix).
-const PLANT_KEYS: [&str; 7] = [
+const PLANT_KEYS: [&str; 8] = [
     "stem_height",
     "stem_height_straight",
     "stem_length",
+    "stem_diameter",
     "plant_height",
     "top_above_ground",
     "leaf_count",

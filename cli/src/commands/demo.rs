@@ -202,6 +202,8 @@ pub fn run(a: Args, g: Global) -> Result<()> {
             "units": traits.units,
             "stem_height": traits.plant.stem_height,
             "stem_height_truth": t.stem_height,
+            "stem_diameter": traits.plant.stem_diameter,
+            "stem_diameter_truth": 2.0 * t.stem.radius_base,
             "plant_height": traits.plant.plant_height,
             "plant_height_truth": t.plant_height,
             "leaf_count": traits.plant.leaf_count,
@@ -277,9 +279,11 @@ pub fn run(a: Args, g: Global) -> Result<()> {
     println!("traits (cm) {traits_s:.2} s");
     let f = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |x| format!("{x:.2}"));
     println!(
-        "  stem height {} (truth {:.2}), plant height {} (truth {:.2}), {} leaves (truth {})",
+        "  stem height {} (truth {:.2}), stem diameter {} (truth {:.2}), plant height {} (truth {:.2}), {} leaves (truth {})",
         f(traits.plant.stem_height),
         t.stem_height,
+        f(traits.plant.stem_diameter),
+        2.0 * t.stem.radius_base,
         f(traits.plant.plant_height),
         t.plant_height,
         traits.plant.leaf_count,

@@ -39,6 +39,7 @@ mod leaf;
 mod stats;
 mod stem;
 mod thesis;
+mod tube;
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -246,6 +247,10 @@ pub struct PlantSummary {
     pub stem_height_straight: Option<f64>,
     /// Length along the stem centreline from its base to the stem apex.
     pub stem_length: Option<f64>,
+    /// Stem diameter at its base, from the stem tube's cross-sections
+    /// (circles through the stem's surface points, petioles left out),
+    /// fitted along the lower half of the stem for its taper.
+    pub stem_diameter: Option<f64>,
     /// Height of the highest plant point above the stem base (along up);
     /// above the lowest plant point when there are no stem points.
     pub plant_height: Option<f64>,
@@ -596,6 +601,10 @@ pub fn measure(input: &TraitsInput, opts: &TraitsOptions) -> Result<PlantTraits>
         stem_height: stem_height.map(|v| v * sc),
         stem_height_straight: stem_height_straight.map(|v| v * sc),
         stem_length: stem_model.as_ref().map(|s| s.length() * sc),
+        stem_diameter: stem_model
+            .as_ref()
+            .and_then(|s| s.base_diameter())
+            .map(|v| v * sc),
         plant_height: Some((top_h - base_h).max(0.0) * sc),
         top_above_ground: top_above_ground.map(|v| v * sc),
         leaf_count: leaves.len(),

@@ -18,6 +18,7 @@
 use std::collections::HashMap;
 
 use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
 
 use super::graph::{geodesic, Graph, NONE};
 use super::leaf::{fit_spline, Polyline};
@@ -47,6 +48,9 @@ pub(crate) struct StemModel {
     on_main: Vec<bool>,
     radius: f64,
     up: Vector3<f64>,
+    /// Cross-sections of the stem tube along the centreline: arc length
+    /// and hollow-circle radius ([`StemModel::sections`]).
+    sections: Vec<(f64, f64)>,
 }
 
 fn find(p: &mut [u32], mut x: u32) -> u32 {
@@ -290,7 +294,7 @@ impl StemModel {
         line_v.push(top);
         let raw = Polyline::new(line_v)?;
         let line = smooth_centreline(&raw, radius, h).unwrap_or(raw);
-        Some(StemModel {
+        let mut model = StemModel {
             base,
             spacing: h,
             slice: dz,
@@ -300,7 +304,105 @@ impl StemModel {
             on_main,
             radius,
             up: *up,
-        })
+            sections: Vec::new(),
+        };
+        model.sections = model.sections(pts);
+        Some(model)
+    }
+
+    /// Stem diameter at the base: the sections' radii fitted by a straight
+    /// line along the lower half of the centreline (least squares; a stem
+    /// tapers), evaluated at the base, doubled. `None` without two sound
+    /// sections there.
+    pub fn base_diameter(&self) -> Option<f64> {
+        let half = 0.5 * self.line.length();
+        let low: Vec<(f64, f64)> = self
+            .sections
+            .iter()
+            .copied()
+            .filter(|x| x.0 <= half)
+            .collect();
+        if low.len() < 2 {
+            return None;
+        }
+        let n = low.len() as f64;
+        let ms = low.iter().map(|x| x.0).sum::<f64>() / n;
+        let mr = low.iter().map(|x| x.1).sum::<f64>() / n;
+        let sxx = low.iter().map(|x| (x.0 - ms).powi(2)).sum::<f64>();
+        let sxy = low.iter().map(|x| (x.0 - ms) * (x.1 - mr)).sum::<f64>();
+        let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+        let r0 = mr - slope * ms;
+        // A fit thrown by one odd section: the median radius instead.
+        let rs: Vec<f64> = low.iter().map(|x| x.1).collect();
+        let med = median(&rs)?;
+        let r0 = if r0 > 0.5 * med && r0 < 2.0 * med {
+            r0
+        } else {
+            med
+        };
+        (r0 > 0.0 && r0.is_finite()).then_some(2.0 * r0)
+    }
+
+    /// The stem tube's cross-sections: slabs about a radius thick across
+    /// the centreline, each fitted with its hollow circle
+    /// ([`super::tube`]: the stem's surface points on it, petioles and leaf
+    /// bases outside). A section is kept when its circle lies within the
+    /// search bounds and its points cover at least 4 of 12 sectors
+    /// round it. Returns (arc length of the slab's middle, radius).
+    fn sections(&self, pts: &[Point3<f64>]) -> Vec<(f64, f64)> {
+        let (h, r0) = (self.spacing, self.radius);
+        let len = self.line.length();
+        if !(r0 > 0.0 && r0.is_finite() && len > 0.0) {
+            return Vec::new();
+        }
+        let w = r0.max(4.0 * h);
+        let ns = ((len / w).floor() as usize).min(10_000);
+        if ns == 0 {
+            return Vec::new();
+        }
+        // Slab of each point: its nearest of samples an eighth of a slab
+        // apart along the centreline (an exact projection per point cost
+        // more than the fits).
+        let per = 8 * ns;
+        let samples: Vec<Point3<f64>> = (0..per)
+            .map(|j| self.line.point_at((j as f64 + 0.5) * len / per as f64))
+            .collect();
+        let sidx = SpatialIndex::new(&samples);
+        let mut slabs: Vec<Vec<usize>> = vec![Vec::new(); ns];
+        for (i, p) in pts.iter().enumerate() {
+            if let Some(nb) = sidx.nearest(p) {
+                slabs[nb.index / 8].push(i);
+            }
+        }
+        // At most this many points per fit (every k-th of a denser slab).
+        const MAX_SLAB_POINTS: usize = 1500;
+        let bounds = super::tube::CircleSearch {
+            band: 1.5 * h,
+            r_min: 0.3 * r0,
+            r_max: 3.0 * r0,
+            max_offset: 2.0 * r0,
+        };
+        slabs
+            .par_iter()
+            .enumerate()
+            .filter_map(|(k, m)| {
+                let sm = (k as f64 + 0.5) * len / ns as f64;
+                let c0 = self.line.point_at(sm);
+                let t = self.line.smooth_tangent(sm, r0);
+                let (e1, e2) = crate::geometry::perpendicular_basis(&t);
+                let step = m.len().div_ceil(MAX_SLAB_POINTS).max(1);
+                let p2: Vec<[f64; 2]> = m
+                    .iter()
+                    .step_by(step)
+                    .map(|&i| {
+                        let d = pts[i] - c0;
+                        [d.dot(&e1), d.dot(&e2)]
+                    })
+                    .collect();
+                let c = super::tube::hollow_circle(&p2, ([0.0, 0.0], r0), &bounds, 300)?;
+                (c.sectors >= 4).then_some((sm, c.r))
+            })
+            .collect()
     }
 
     /// Centreline length from the base to the stem apex.
