@@ -237,4 +237,99 @@ mod tests {
         let tight = CircleSearch { r_max: 0.1, ..b };
         assert_eq!(hollow_circle(&p, (m, 1.0), &tight, 300), None);
     }
+
+    /// A random stem section: a noisy arc of 200–360° of a circle, 0–2
+    /// petiole sections beside it and a few scattered points outside.
+    fn section(rng: &mut ChaCha8Rng) -> (Vec<[f64; 2]>, [f64; 2], f64) {
+        let c = [rng.random_range(-5.0..5.0), rng.random_range(-5.0..5.0)];
+        let r: f64 = rng.random_range(0.2..2.0);
+        let tau = std::f64::consts::TAU;
+        let (a0, span) = (
+            rng.random_range(0.0..tau),
+            rng.random_range(200f64..360.0).to_radians(),
+        );
+        let mut p = Vec::new();
+        for _ in 0..rng.random_range(80..200) {
+            let a = a0 + rng.random_range(0.0..span);
+            let rr = r * (1.0 + 0.02 * (rng.random::<f64>() - 0.5) * 2.0);
+            p.push([c[0] + rr * a.cos(), c[1] + rr * a.sin()]);
+        }
+        for _ in 0..rng.random_range(0..3) {
+            let (a, d) = (rng.random_range(0.0..tau), r * rng.random_range(1.3..2.0));
+            let pr = r * rng.random_range(0.2..0.35);
+            for _ in 0..rng.random_range(20..50) {
+                let b = rng.random_range(0.0..tau);
+                p.push([
+                    c[0] + d * a.cos() + pr * b.cos(),
+                    c[1] + d * a.sin() + pr * b.sin(),
+                ]);
+            }
+        }
+        for _ in 0..5 {
+            let (a, d) = (rng.random_range(0.0..tau), r * rng.random_range(1.5..3.0));
+            p.push([c[0] + d * a.cos(), c[1] + d * a.sin()]);
+        }
+        (p, c, r)
+    }
+
+    #[test]
+    fn random_sections_and_their_similar_copies() {
+        // 40 random sections, searched from a guess 20 % off in radius and
+        // 0.3 r off in centre: the stem's circle within 5 % of its radius.
+        // A rotated, scaled and shifted copy of a section (guess and
+        // bounds moved with it) gives the moved circle.
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for case in 0..40 {
+            let (p, c, r) = section(&mut rng);
+            let init = ([c[0] + 0.3 * r, c[1] - 0.1 * r], 1.2 * r);
+            let b = CircleSearch {
+                band: 0.03 * r,
+                r_min: 0.3 * init.1,
+                r_max: 3.0 * init.1,
+                max_offset: 2.0 * init.1,
+            };
+            // Bounds are about the section's origin: shift it to the guess.
+            let shift = |q: &[f64; 2]| [q[0] - init.0[0], q[1] - init.0[1]];
+            let local: Vec<[f64; 2]> = p.iter().map(shift).collect();
+            let h = hollow_circle(&local, ([0.0, 0.0], init.1), &b, 300).unwrap();
+            let (hx, hy) = (h.c[0] + init.0[0], h.c[1] + init.0[1]);
+            let e = (hx - c[0]).hypot(hy - c[1]).max((h.r - r).abs());
+            assert!(e < 0.05 * r, "case {case}: {h:?} vs {c:?} r {r}");
+            let (th, k, t): (f64, f64, [f64; 2]) = (
+                rng.random_range(0.0..std::f64::consts::TAU),
+                rng.random_range(0.1..10.0),
+                [3.0, -7.0],
+            );
+            let (cs, sn) = (th.cos(), th.sin());
+            let mv = |q: &[f64; 2]| {
+                [
+                    k * (cs * q[0] - sn * q[1]) + t[0],
+                    k * (sn * q[0] + cs * q[1]) + t[1],
+                ]
+            };
+            let moved: Vec<[f64; 2]> = local.iter().map(mv).collect();
+            let bm = CircleSearch {
+                band: k * b.band,
+                r_min: k * b.r_min,
+                r_max: k * b.r_max,
+                max_offset: k * b.max_offset,
+            };
+            let hm = hollow_circle(
+                &moved
+                    .iter()
+                    .map(|q| [q[0] - t[0], q[1] - t[1]])
+                    .collect::<Vec<_>>(),
+                ([0.0, 0.0], k * init.1),
+                &bm,
+                300,
+            )
+            .unwrap();
+            let want = mv(&h.c);
+            let e = (hm.c[0] + t[0] - want[0]).hypot(hm.c[1] + t[1] - want[1]);
+            assert!(
+                e < 0.01 * k * r && (hm.r - k * h.r).abs() < 0.01 * k * r,
+                "case {case}: {hm:?}"
+            );
+        }
+    }
 }
