@@ -26,6 +26,8 @@ def test_measure_many_local_cluster(plant_files, tmp_path, untimed):
         want = plantscan.measure_file(paths[i], units="cm", area=False)
         assert untimed(df.loc[i, "traits"]) == untimed(want)
         assert df.loc[i, "leaf_count"] == want["plant"]["leaf_count"]
+        d = want["plant"]["stem_diameter"]
+        assert pd.isna(df.loc[i, "stem_diameter"]) if d is None else df.loc[i, "stem_diameter"] == d
         assert df.loc[i, "units"] == "cm"
         assert df.loc[i, "leaf_area"] is None or pd.isna(df.loc[i, "leaf_area"])
 
