@@ -407,9 +407,9 @@ QString FilterPlantscanPlugin::filterInfo(psml::Id f) const
 	case FP_PLANT_TRAITS:
 		return "plantscan: segments the plant (same parameters as <i>Plant: segment stem and "
 			   "leaves</i>) and measures it as <tt>plantscan measure</tt> does: stem height, "
-			   "plant height, leaf count and per-leaf length, width and area (trimmed screened "
+			   "stem diameter, plant height, leaf count and per-leaf length, width and area (trimmed screened "
 			   "Poisson meshes, unless <i>area</i> is off). Logs the trait table and the areas; "
-			   "returns leaf_count, stem_height, plant_height, plant_leaf_area (NaN = not "
+			   "returns leaf_count, stem_height, stem_diameter, plant_height, plant_leaf_area (NaN = not "
 			   "measured) and the vectors leaf_ids, leaf_length, leaf_width, leaf_area. Lengths "
 			   "in cm (areas in cm²) when scale (cm per model unit) is given, else in model "
 			   "units. The layer is not changed.";
@@ -657,6 +657,7 @@ psml::Outputs FilterPlantscanPlugin::run(
 			say(std::string(r.table));
 			out["leaf_count"] = QVariant(int(r.leaf_count));
 			out["stem_height"] = QVariant(double(r.stem_height));
+			out["stem_diameter"] = QVariant(double(r.stem_diameter));
 			out["plant_height"] = QVariant(double(r.plant_height));
 			out["plant_leaf_area"] = QVariant(double(r.plant_leaf_area));
 #if PLANTSCAN_ML_API >= 2022

@@ -151,6 +151,8 @@ mod ffi {
         leaf_count: u32,
         /// Stem height (cm with a scale, else model units); NaN = not measured.
         stem_height: f64,
+        /// Stem diameter at the base; NaN = not measured.
+        stem_diameter: f64,
         /// Plant height; NaN = not measured.
         plant_height: f64,
         /// Leaf ids, one per leaf.
@@ -610,6 +612,7 @@ pub fn traits_flat(
     Ok(TraitsResult {
         leaf_count: t.plant.leaf_count as u32,
         stem_height: nan(t.plant.stem_height),
+        stem_diameter: nan(t.plant.stem_diameter),
         plant_height: nan(t.plant.plant_height),
         leaf_id: t.leaves.iter().map(|l| l.id).collect(),
         leaf_length: t.leaves.iter().map(|l| nan(l.length)).collect(),

@@ -125,6 +125,10 @@ fn flat_traits_equal_measure_segmented() {
     assert_eq!(t.leaf_count as usize, d.plant.leaf_count);
     assert_eq!(t.leaf_id.len(), d.leaves.len());
     assert_eq!(t.stem_height, d.plant.stem_height.unwrap_or(f64::NAN));
+    assert_eq!(
+        t.stem_diameter.to_bits(),
+        d.plant.stem_diameter.unwrap_or(f64::NAN).to_bits()
+    );
     for (k, l) in d.leaves.iter().enumerate() {
         assert_eq!(t.leaf_id[k], l.id);
         assert_eq!(

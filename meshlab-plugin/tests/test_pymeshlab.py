@@ -136,6 +136,7 @@ def test_traits_equal_plantscan_measure(ms, plants, species):
     t = p["traits"]
     assert out["leaf_count"] == t["plant"]["leaf_count"] >= 2
     assert same(out["stem_height"], t["plant"]["stem_height"])
+    assert same(out["stem_diameter"], t["plant"]["stem_diameter"])
     assert same(out["plant_height"], t["plant"]["plant_height"])
     ids = [int(i) for i in out["leaf_ids"]]
     assert ids == [leaf["id"] for leaf in t["leaves"]]
