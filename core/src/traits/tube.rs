@@ -3,10 +3,11 @@
 //! A scan samples a stem's surface only, so a cross-section's points lie
 //! on a circle with nothing inside it; petioles and leaf bases leaving the
 //! stem lie outside it. [`hollow_circle`] finds the circle with the most
-//! points on it and few inside (random three-point circles, then a
-//! least-squares refit of the points on the best one): the centroid of such
-//! a section is pulled towards the petioles, and a plain circle fit through
-//! all of them is bent by them.
+//! points on it and few inside (random three-point circles), then refits
+//! the points near the best one (Kåsa centre, mean-distance radius, on a
+//! band as wide as their spread): the centroid of such a section is pulled
+//! towards the petioles, and a plain circle fit through all of them is
+//! bent by them.
 
 /// A circle in a cross-section's plane.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -219,6 +220,8 @@ mod tests {
             p.iter().map(|q| q[1]).sum::<f64>() / p.len() as f64,
         ];
         assert!((m[0] - cx).hypot(m[1] - cy) > 0.25);
+        let (plain, _) = refit(&p, m, 1.0, f64::INFINITY).unwrap();
+        assert!((plain[0] - cx).hypot(plain[1] - cy) > 0.1, "{plain:?}");
         let b = CircleSearch {
             band: 0.06,
             r_min: 0.2,
