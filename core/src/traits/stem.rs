@@ -13,7 +13,8 @@
 //! correction). A leaf attaches where its base touches the main stem
 //! (sessile blades) or where its petiole, followed back through the slice
 //! pieces and extrapolated along its initial direction, meets the
-//! centreline.
+//! centreline. Cross-sections of the tube along the centreline, fitted
+//! with hollow circles ([`super::tube`]), give the stem's base diameter.
 
 use std::collections::HashMap;
 
