@@ -984,27 +984,13 @@ fn ring_centre(
     up: &Vector3<f64>,
     rmax: f64,
 ) -> Option<Vector3<f64>> {
-    if idx.len() < 8 {
-        return None;
-    }
     let (e1, e2) = crate::geometry::perpendicular_basis(up);
-    // Solve x² + y² = a x + b y + d in the least-squares sense.
-    let mut m = nalgebra::Matrix3::<f64>::zeros();
-    let mut rhs = Vector3::zeros();
-    for &i in idx {
+    let plane = idx.iter().map(|&i| {
         let d = pts[i].coords - c;
-        let (x, y) = (d.dot(&e1), d.dot(&e2));
-        let row = Vector3::new(x, y, 1.0);
-        m += row * row.transpose();
-        rhs += row * (x * x + y * y);
-    }
-    let sol = m.lu().solve(&rhs)?;
-    let (cx, cy) = (0.5 * sol.x, 0.5 * sol.y);
-    let r2 = sol.z + cx * cx + cy * cy;
-    if !(r2 > 0.0 && r2.is_finite() && r2.sqrt() <= rmax) {
-        return None;
-    }
-    Some(c + e1 * cx + e2 * cy)
+        [d.dot(&e1), d.dot(&e2)]
+    });
+    let ([cx, cy], r) = super::tube::kasa(plane, 8)?;
+    (r <= rmax).then(|| c + e1 * cx + e2 * cy)
 }
 
 #[cfg(test)]

@@ -69,27 +69,36 @@ fn score(p: &[[f64; 2]], c: [f64; 2], r: f64, band: f64) -> (i64, usize) {
     (on as i64 - 2 * inside as i64, on)
 }
 
-/// Least-squares (Kåsa) circle through the points within `band` of `(c, r)`.
-fn refit(p: &[[f64; 2]], c: [f64; 2], r: f64, band: f64) -> Option<([f64; 2], f64)> {
+/// Least-squares (Kåsa) circle through 2-D points (given relative to a
+/// point near their centre, for conditioning): solves x² + y² = a x + b y
+/// + d. `None` with fewer than `min` points or a degenerate fit.
+pub(crate) fn kasa(p: impl IntoIterator<Item = [f64; 2]>, min: usize) -> Option<([f64; 2], f64)> {
     let mut m = nalgebra::Matrix3::<f64>::zeros();
     let mut rhs = nalgebra::Vector3::zeros();
     let mut k = 0;
-    for q in p {
-        let (x, y) = (q[0] - c[0], q[1] - c[1]);
-        if ((x * x + y * y).sqrt() - r).abs() <= band {
-            let row = nalgebra::Vector3::new(x, y, 1.0);
-            m += row * row.transpose();
-            rhs += row * (x * x + y * y);
-            k += 1;
-        }
+    for [x, y] in p {
+        let row = nalgebra::Vector3::new(x, y, 1.0);
+        m += row * row.transpose();
+        rhs += row * (x * x + y * y);
+        k += 1;
     }
-    if k < 6 {
+    if k < min {
         return None;
     }
     let s = m.lu().solve(&rhs)?;
     let (cx, cy) = (0.5 * s.x, 0.5 * s.y);
     let r2 = s.z + cx * cx + cy * cy;
-    (r2 > 0.0 && r2.is_finite()).then(|| ([c[0] + cx, c[1] + cy], r2.sqrt()))
+    (r2 > 0.0 && r2.is_finite()).then(|| ([cx, cy], r2.sqrt()))
+}
+
+/// Kåsa circle through the points within `band` of `(c, r)`.
+fn refit(p: &[[f64; 2]], c: [f64; 2], r: f64, band: f64) -> Option<([f64; 2], f64)> {
+    let near = p
+        .iter()
+        .map(|q| [q[0] - c[0], q[1] - c[1]])
+        .filter(|&[x, y]| ((x * x + y * y).sqrt() - r).abs() <= band);
+    let (d, r2) = kasa(near, 6)?;
+    Some(([c[0] + d[0], c[1] + d[1]], r2))
 }
 
 /// The hollow circle of a cross-section's points (module docs), searched
