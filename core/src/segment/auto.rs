@@ -378,6 +378,41 @@ const STRIP_ISO: f64 = 0.15;
 /// 0.45 with 0.3).
 const TUBE_ISO: f64 = 0.45;
 
+/// A whorl, not stem: a chain branch between two junctions, at least
+/// [`WHORL_MIN_SLICES`] slices long, whose width grows steadily from its
+/// start — its middle third at least [`WHORL_MID`] and its last three
+/// slices more than [`WHORL_OUT`] times its first three — is leaves rolled
+/// one inside the other (the top of a young maize or sorghum plant), which
+/// part only at its top. The stem ends at the branch's start, and the
+/// branch is a leaf subtree (TrackPlant3D maize, up estimated: ARI 0.749 →
+/// 0.814; the whorls measured 2.6–3× wide at the top over 17–24 slices,
+/// tomato junctions widened by leaf bases 2–3× over 6–10, a tobacco stem
+/// 2× over 12; 1.6–2.0 and 12–16 slices all gave 0.810–0.814).
+const WHORL_MIN_SLICES: usize = 14;
+/// See [`WHORL_MIN_SLICES`].
+const WHORL_MID: f64 = 1.35;
+/// See [`WHORL_MIN_SLICES`].
+const WHORL_OUT: f64 = 1.6;
+
+/// The entry width (median of the first three) of a chain branch whose
+/// slice widths, in walk order, make it a whorl ([`WHORL_MIN_SLICES`]).
+fn whorl_entry_width(widths: impl Iterator<Item = f64>) -> Option<f64> {
+    let ws: Vec<f64> = widths.collect();
+    let n = ws.len();
+    if n < WHORL_MIN_SLICES {
+        return None;
+    }
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let w_in = median(&ws[..3]);
+    let w_mid = median(&ws[n / 3..(2 * n).div_ceil(3)]);
+    let w_out = median(&ws[n - 3..]);
+    (w_in > 0.0 && w_mid >= WHORL_MID * w_in && w_out > WHORL_OUT * w_in).then_some(w_in)
+}
+
 /// Smallest running stem width the stem walk compares a child's width
 /// with, as a fraction of the stem diameter (lettuce 0.8 seed 2 with ground,
 /// cleaned: the running width from its 1-spacing base patch was 0.20
@@ -842,6 +877,7 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
     let mut cut: Option<(u32, u32)> = None; // (branch, first leaf bin)
     let mut pending: Option<(u32, u32)> = None; // a cut unless a child continues
     let mut cur = tree.rep[0];
+    let mut whorl: Option<(u32, f64)> = None;
     loop {
         chain.push(cur);
         let ss = slices_of(cur);
@@ -883,6 +919,15 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         let kids = &tree.children[cur as usize];
         if kids.is_empty() {
             break;
+        }
+        // A whorl ([`WHORL_MIN_SLICES`]): the stem ended at this branch's
+        // start, and the branch with its subtree is a leaf subtree.
+        if chain.len() > 1 {
+            if let Some(w_in) = whorl_entry_width(ss.iter().map(|s| s.width(delta))) {
+                whorl = Some((cur, w_in));
+                chain.pop();
+                break;
+            }
         }
         let (dir, rw) = running(&hist);
         let anchor = if hist.is_empty() {
@@ -998,14 +1043,27 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         let sub_len = tree.sub_end[c as usize] - b as f64 * delta;
         if len.max(sub_len) >= l_min {
             // A cut in the chain's tip past the apex, after slices mostly
-            // wider than the stem (a bundle of young leaves fused around
-            // the apex, which keeps a tube-like cross-section for a while:
-            // lettuce), is moved back to the apex.
+            // wider than 1.4 × the tube just past the apex (a bundle of
+            // young leaves fused around the apex, which keeps a tube-like
+            // cross-section for a while: lettuce; the rolled top leaf of a
+            // young maize), is moved back to the apex. The tube's width is
+            // that of the tip's first 4 slices from the apex on, at most
+            // the stem diameter (which a flared stem foot inflates:
+            // TrackPlant3D maize D01 3.37 for a 2.2-wide tube, 0.56 →
+            // 0.83 ARI).
             top_leaf_bin = Some(match apex_bin {
                 Some(a) if c == last && a < b => {
+                    let mut w0: Vec<f64> = ls
+                        .iter()
+                        .filter(|s| s.bin >= a)
+                        .take(4)
+                        .map(|s| s.width(delta))
+                        .collect();
+                    w0.sort_by(f64::total_cmp);
+                    let refw = w0.get(w0.len() / 2).copied().unwrap_or(stem_d).min(stem_d);
                     let wide = ls
                         .iter()
-                        .filter(|s| (a..b).contains(&s.bin) && s.width(delta) > 1.4 * stem_d)
+                        .filter(|s| (a..b).contains(&s.bin) && s.width(delta) > 1.4 * refw)
                         .count();
                     if 2 * wide >= (b - a) as usize {
                         a
@@ -1037,6 +1095,16 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         min_points: 2 * opts.min_branch_points as u64,
     };
     let significant = |c: u32| -> bool {
+        // The leaves leaving a whorl's top part where it is widest; their
+        // length is measured against the whorl's entry width instead.
+        if let Some((wb, w_in)) = whorl {
+            if tree.parent[c as usize] == wb {
+                let len = tree.sub_end[c as usize] - tree.g_start[c as usize];
+                return len >= rule.split_ratio * w_in.max(rule.width_floor)
+                    && len >= 2.0 * rule.l_min
+                    && sub_points.get(&c).copied().unwrap_or(0) >= rule.min_points;
+            }
+        }
         skeleton::significant(
             &tree,
             c,
@@ -1465,8 +1533,11 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
 }
 #[cfg(test)]
 mod tests {
-    use super::{petiole_end_at, Slice};
-    use nalgebra::{Matrix3, Vector3};
+    use super::{petiole_end_at, segment, whorl_entry_width, AutoOptions, Slice};
+    use crate::cloud::PointCloud;
+    use crate::segment::{ORGAN_LEAF, ORGAN_STEM};
+    use nalgebra::{Matrix3, Point3, Vector3};
+    use std::f64::consts::TAU;
 
     fn slice_of(points: &[Vector3<f64>]) -> Slice {
         Slice {
@@ -1531,5 +1602,135 @@ mod tests {
         let slow = [0.25, 0.25, 0.25, 0.26, 0.40, 0.41];
         let e = petiole_end_at(&bins[..6], &slow, 0.5, 1.0).unwrap();
         assert!((e - 12.0).abs() < 1e-9, "{e}");
+    }
+
+    #[test]
+    fn a_whorl_widens_steadily_a_junction_only_at_its_end() {
+        // Rolled leaves (young maize, TrackPlant3D D02): 2.5 → 7.5 over 24 slices.
+        let whorl: Vec<f64> = (0..24).map(|k| 2.5 + 5.0 * k as f64 / 23.0).collect();
+        assert_eq!(whorl_entry_width(whorl.iter().copied()), Some(whorl[1]));
+        // A stem widened by leaf bases over its last slices only (tobacco):
+        // the middle third is the stem's width.
+        let junction: Vec<f64> = (0..16)
+            .map(|k| {
+                if k < 11 {
+                    0.8
+                } else {
+                    0.8 + 0.4 * (k - 10) as f64
+                }
+            })
+            .collect();
+        assert_eq!(whorl_entry_width(junction.iter().copied()), None);
+        // Too short (a tomato internode widening into a junction), and a
+        // tube of constant width.
+        assert_eq!(whorl_entry_width(whorl[..10].iter().copied()), None);
+        assert_eq!(whorl_entry_width(std::iter::repeat_n(2.0, 30)), None);
+    }
+
+    /// Points on a surface `f(u, v)`, `u, v ∈ [0, 1]`, `nu × nv` of them,
+    /// jittered by a fixed pattern.
+    fn sheet(
+        out: &mut Vec<Point3<f64>>,
+        nu: usize,
+        nv: usize,
+        f: impl Fn(f64, f64) -> Point3<f64>,
+    ) {
+        for i in 0..nu {
+            for j in 0..nv {
+                let ju = 0.3 * (((i * 7 + j * 13) % 11) as f64 / 11.0 - 0.5);
+                let jv = 0.3 * (((i * 5 + j * 3) % 7) as f64 / 7.0 - 0.5);
+                out.push(f(
+                    (i as f64 + 0.5 + ju) / nu as f64,
+                    (j as f64 + 0.5 + jv) / nv as f64,
+                ));
+            }
+        }
+    }
+
+    /// A young monocot (spacing ~0.25): a stem of radius 1 up to z = 16,
+    /// where leaf 1 leaves it; above, the rolled leaves 2 and 3 make one
+    /// tube that widens from radius 1 to 3 up to z = 40, where its two halves
+    /// part and lean away from each other for 30 more.
+    fn young_monocot() -> (Vec<Point3<f64>>, Vec<u32>) {
+        let mut p = Vec::new();
+        let mut label = Vec::new();
+        // Stem, truth 0.
+        sheet(&mut p, 25, 64, |u, v| {
+            Point3::new((TAU * u).cos(), (TAU * u).sin(), 16.0 * v)
+        });
+        label.resize(p.len(), 0);
+        // Leaf 1: an arching strap from the stem's side at z = 14-16.
+        sheet(&mut p, 100, 10, |u, v| {
+            let t = 25.0 * u;
+            Point3::new(
+                1.0 + t,
+                3.0 * (v - 0.5),
+                14.0 + 2.5 * v.min(0.5) + 0.5 * t - 0.012 * t * t,
+            )
+        });
+        label.resize(p.len(), 1);
+        // The whorl, z = 16-40, radius 1 → 3; then its +y half is leaf 2 and
+        // its -y half leaf 3, drifting apart by 0.8 per unit of height.
+        let n0 = p.len();
+        sheet(&mut p, 50, 96, |u, v| {
+            let r = 1.0 + 2.0 * v;
+            Point3::new(r * (TAU * u).cos(), r * (TAU * u).sin(), 16.0 + 24.0 * v)
+        });
+        label.extend(p[n0..].iter().map(|q| if q.y >= 0.0 { 2 } else { 3 }));
+        for (l, side) in [(2u32, 1.0), (3u32, -1.0)] {
+            sheet(&mut p, 38, 120, |u, v| {
+                let a = 0.5 * TAU * u;
+                let z = 30.0 * v;
+                Point3::new(3.0 * a.cos(), side * (3.0 * a.sin() + 0.8 * z), 40.0 + z)
+            });
+            label.resize(p.len(), l);
+        }
+        (p, label)
+    }
+
+    #[test]
+    fn a_young_monocots_whorl_is_leaves_not_stem() {
+        let (points, truth) = young_monocot();
+        let cloud = PointCloud::from_positions(points.clone());
+        let opts = AutoOptions {
+            up: Some(Vector3::z()),
+            ..Default::default()
+        };
+        let s = segment(&cloud, &opts).unwrap();
+        assert_eq!(s.leaf_count(), 3, "{:?}", s.notes);
+        // The stem below leaf 1 is stem; the whorl above z = 20 is leaf, its
+        // +y and -y halves in different leaves, each with its own upper part.
+        let (mut stem_ok, mut stem_n, mut whorl_leaf, mut whorl_n) = (0, 0, 0, 0);
+        let mut pairs = std::collections::BTreeMap::new();
+        for (i, p) in points.iter().enumerate() {
+            if truth[i] == 0 && p.z < 13.0 {
+                stem_n += 1;
+                stem_ok += usize::from(s.organ[i] == ORGAN_STEM);
+            }
+            if truth[i] >= 2 && p.z > 20.0 {
+                whorl_n += 1;
+                whorl_leaf += usize::from(s.organ[i] == ORGAN_LEAF);
+                if s.organ[i] == ORGAN_LEAF {
+                    *pairs.entry((truth[i], s.leaf[i])).or_insert(0usize) += 1;
+                }
+            }
+        }
+        assert!(
+            stem_ok as f64 >= 0.97 * stem_n as f64,
+            "stem {stem_ok}/{stem_n}"
+        );
+        assert!(
+            whorl_leaf as f64 >= 0.9 * whorl_n as f64,
+            "whorl as leaf {whorl_leaf}/{whorl_n}"
+        );
+        // Each of leaves 2 and 3 is mostly one predicted leaf, not the same one.
+        let best = |t: u32| {
+            pairs
+                .iter()
+                .filter(|((tt, _), _)| *tt == t)
+                .max_by_key(|(_, &n)| n)
+                .map(|((_, l), _)| *l)
+        };
+        assert_ne!(best(2), best(3), "{pairs:?}");
     }
 }
