@@ -385,9 +385,10 @@ const TUBE_ISO: f64 = 0.45;
 /// one inside the other (the top of a young maize or sorghum plant), which
 /// part only at its top. The stem ends at the branch's start, and the
 /// branch is a leaf subtree (TrackPlant3D maize, up estimated: ARI 0.749 →
-/// 0.814; the whorls measured 2.6–3× wide at the top over 17–24 slices,
-/// tomato junctions widened by leaf bases 2–3× over 6–10, a tobacco stem
-/// 2× over 12; 1.6–2.0 and 12–16 slices all gave 0.810–0.814).
+/// 0.814). Measured: maize whorls widen 2.2–2.7× over 17–24 slices (middle
+/// third ≥ 1.4×); tomato junctions widened by leaf bases 1.9–3.2× over
+/// 6–10 slices and tobacco stems 2–3× over 12–13, which the minimum length
+/// keeps stem; 1.6–2.0 and 12–16 slices all gave maize 0.810–0.814.
 const WHORL_MIN_SLICES: usize = 14;
 /// See [`WHORL_MIN_SLICES`].
 const WHORL_MID: f64 = 1.35;
@@ -1095,14 +1096,12 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         min_points: 2 * opts.min_branch_points as u64,
     };
     let significant = |c: u32| -> bool {
-        // The leaves leaving a whorl's top part where it is widest; their
-        // length is measured against the whorl's entry width instead.
+        // A whorl's children part where it is widest; their length is
+        // measured against its entry width instead.
         if let Some((wb, w_in)) = whorl {
             if tree.parent[c as usize] == wb {
-                let len = tree.sub_end[c as usize] - tree.g_start[c as usize];
-                return len >= rule.split_ratio * w_in.max(rule.width_floor)
-                    && len >= 2.0 * rule.l_min
-                    && sub_points.get(&c).copied().unwrap_or(0) >= rule.min_points;
+                let points = sub_points.get(&c).copied().unwrap_or(0);
+                return skeleton::significant_at(&tree, c, w_in, points, &rule);
             }
         }
         skeleton::significant(

@@ -289,7 +289,6 @@ pub fn significant<S>(
     points: u64,
     rule: &SplitRule,
 ) -> bool {
-    let len = tree.sub_end[c as usize] - tree.g_start[c as usize];
     let w = if tree.parent[c as usize] == NONE {
         0.0
     } else {
@@ -300,6 +299,12 @@ pub fn significant<S>(
             .or(parent.last())
             .map_or(0.0, width)
     };
+    significant_at(tree, c, w, points, rule)
+}
+
+/// [`significant`] against a given width `w` where the child parts.
+pub fn significant_at(tree: &Tree, c: u32, w: f64, points: u64, rule: &SplitRule) -> bool {
+    let len = tree.sub_end[c as usize] - tree.g_start[c as usize];
     len >= rule.split_ratio * w.max(rule.width_floor)
         && len >= 2.0 * rule.l_min
         && points >= rule.min_points
