@@ -9,7 +9,7 @@
 //! cargo run --release -p plantscan-core --example traits_eval -- \
 //!     [--points 150000] [--seeds 1,2,3] [--stages 0.3,0.8] [--species maize,...]
 //!     [--holes 6] [--no-auto] [--verbose] [--geodesic-midrib] [--no-flat]
-//!     [--ring-fit] [--no-follow-blade]
+//!     [--ring-fit] [--no-follow-blade] [--no-pool-joins]
 //! ```
 
 mod common;
@@ -213,6 +213,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if args.has("--no-follow-blade") {
         opts.attach_follow_blade = false;
+    }
+    if args.has("--no-pool-joins") {
+        opts.attach_pool_joins = false;
     }
     if args.has("--ring-fit") {
         opts.stem_ring_fit = true;

@@ -220,6 +220,29 @@ fn stem_height_of_young_stemmed_plants_within_three_percent() {
     assert!(mape <= 3.0, "stem height MAPE {mape:.2} %");
 }
 
+/// Cauliflower: 9 or 18 petioles leave a short, thick stem a few
+/// millimetres apart and bend up towards their blades. Each petiole's own
+/// line back to the centreline missed its node by up to a stem diameter
+/// (a near-parallel one slid to the stem's base), and the top leaf's
+/// petiole continued the main chain, so that leaf attached at its blade's
+/// base: 0.3 seed 1 read +55 % (the top leaf), 0.8 seed 2 +45 %. Joins
+/// less the plant's median gap (`stem::pool_petiole_joins`) read +0.6 %
+/// and +9 %.
+#[test]
+fn stem_height_of_a_cauliflower_from_its_petioles_joins() {
+    for (stage, seed, tol) in [(0.3, 1, 6.0), (0.8, 2, 15.0)] {
+        let p = crate::common::eval_plant(Species::Cauliflower, stage, seed);
+        let t = traits_of(&p);
+        let h = t.plant.stem_height.expect("stem height");
+        let ape = 100.0 * (h - p.truth.stem_height).abs() / p.truth.stem_height;
+        eprintln!(
+            "cauliflower {stage} seed {seed}: stem {h:.3} vs {:.3} cm ({ape:.2} %)",
+            p.truth.stem_height
+        );
+        assert!(ape < tol, "cauliflower {stage} seed {seed}: {ape:.2} %");
+    }
+}
+
 /// A young lettuce (short, thick stem; lettuce 0.3 seed 4 of traits_eval):
 /// its lowest stem point sits 4σ of noise below the stem's end, and when
 /// that point alone was the source of the stem's geodesic slices they

@@ -136,6 +136,12 @@ pub struct TraitsOptions {
     /// point level with that entry (the narrow first part of a blade carries
     /// few points, so its lowest points sit above the node). Default true.
     pub attach_follow_blade: bool,
+    /// A petiole's attachment is where its pieces join the main stem's
+    /// less the plant's median gap between join and node, measured on the
+    /// petioles whose lines back to the centreline are well conditioned
+    /// ([`stem::pool_petiole_joins`]); otherwise each petiole's own line.
+    /// Default true.
+    pub attach_pool_joins: bool,
 }
 
 /// Midrib of the default leaf method (`docs/traits.md`).
@@ -165,6 +171,7 @@ impl Default for TraitsOptions {
             flat_midrib: true,
             stem_ring_fit: false,
             attach_follow_blade: true,
+            attach_pool_joins: true,
         }
     }
 }
@@ -483,6 +490,16 @@ pub fn measure(input: &TraitsInput, opts: &TraitsOptions) -> Result<PlantTraits>
             sm.attachment(&b, dir.as_ref(), &stem_pts, stem_index.as_ref()?)
         })
         .collect();
+    let mut atts = atts;
+    // Petioles re-measured from their joins with the main stem.
+    if let (Some(sm), true) = (stem_model.as_ref(), opts.attach_pool_joins) {
+        stem::pool_petiole_joins(
+            &mut atts,
+            sm.length(),
+            |s| sm.point_at(s),
+            |s0, b, s| sm.top_petiole_join(s0, b, s),
+        );
+    }
     // An unsure attachment (base away from the stem) still counts when the
     // base is no farther than the petioles this plant's sure leaves show
     // (a petiole the stem labels missed); farther ones are left out of

@@ -406,6 +406,40 @@ impl StemModel {
             .collect()
     }
 
+    /// The centreline point at arc length `s` from the base.
+    pub fn point_at(&self, s: f64) -> Point3<f64> {
+        self.line.point_at(s.clamp(0.0, self.line.length()))
+    }
+
+    /// Where the petiole of a top leaf whose base `base` the main chain
+    /// reached at arc length `s_leaf` joins the stem, given the top join
+    /// `s0` below it: where the centreline, walked up from `s0`, first
+    /// leaves the stem's line there (the tangent over the stem radius
+    /// below `s0`) by more than the stem radius; `s0` itself when it does
+    /// not before `s_leaf` but the base is more than two radii off that
+    /// line (a blade on a petiole that runs with the chain); `None` for a
+    /// base beside the stem's line, a leaf of the stem's top.
+    pub fn top_petiole_join(&self, s0: f64, base: &Point3<f64>, s_leaf: f64) -> Option<f64> {
+        let len = self.line.length();
+        let span = self.radius.max(3.0 * self.spacing);
+        if !(s0.is_finite() && s_leaf.is_finite() && span > 0.0 && span.is_finite()) {
+            return None;
+        }
+        let s0 = s0.clamp(0.0, len);
+        let t = self.line.smooth_tangent((s0 - span).max(0.0), span);
+        let q = self.line.point_at(s0);
+        let off = |p: &Point3<f64>| {
+            let w = p - q;
+            (w - t * w.dot(&t)).norm()
+        };
+        let step = 0.5 * self.spacing;
+        let n = ((s_leaf.min(len) - s0) / step).ceil().clamp(0.0, 1e6) as usize;
+        (1..=n)
+            .map(|k| (s0 + k as f64 * step).min(len))
+            .find(|&s| off(&self.line.point_at(s)) > self.radius)
+            .or_else(|| (off(base) > 2.0 * self.radius).then_some(s0))
+    }
+
     /// Centreline length from the base to the stem apex.
     pub fn length(&self) -> f64 {
         self.line.length()
@@ -443,7 +477,9 @@ impl StemModel {
                 s,
                 point: q,
                 reach: (b - q).norm(),
+                base: *b,
                 sure: (p - q).norm() <= near,
+                join: None,
             }
         };
         let q = index.nearest(b)?.index;
@@ -456,7 +492,9 @@ impl StemModel {
                     s,
                     point,
                     reach: (b - point).norm(),
+                    base: *b,
                     sure: true,
+                    join: None,
                 });
             }
             return Some(direct(b));
@@ -473,6 +511,18 @@ impl StemModel {
             return Some(direct(b));
         }
         branch.reverse();
+        let junction = {
+            let jc = &self.comps[c as usize];
+            self.project(&Point3::from(jc.sum / jc.count as f64)).0
+        };
+        // Where the petiole's line is no use, its join still is.
+        let unjoined = |p: &Point3<f64>| Attachment {
+            join: Some(PetioleJoin {
+                s: junction,
+                conditioned: false,
+            }),
+            ..direct(p)
+        };
         let span = ((3.0 * self.radius).max(10.0 * self.spacing) / self.slice).ceil() as usize;
         let take = branch.len().min(span.max(2));
         let cents: Vec<Point3<f64>> = branch[..take]
@@ -483,7 +533,7 @@ impl StemModel {
             })
             .collect();
         if cents.len() < 2 {
-            return Some(direct(&cents[0]));
+            return Some(unjoined(&cents[0]));
         }
         let half = cents.len() / 2;
         let pa = Point3::from(
@@ -500,7 +550,7 @@ impl StemModel {
         );
         let dir = pb - pa;
         if dir.norm() <= 1e-12 {
-            return Some(direct(&cents[0]));
+            return Some(unjoined(&cents[0]));
         }
         let dir = dir.normalize();
         // Closest approach of the backward petiole line to the centreline.
@@ -515,15 +565,25 @@ impl StemModel {
             }
         }
         let (s, d) = best?;
+        let tangent = self
+            .line
+            .smooth_tangent(s, self.radius.max(3.0 * self.spacing));
+        let angle = tangent.dot(&dir).abs().min(1.0).acos().to_degrees();
+        let join = Some(PetioleJoin {
+            s: junction,
+            conditioned: branch.len() >= JOIN_MIN_PIECES && angle >= JOIN_MIN_ANGLE_DEG,
+        });
         if d > 3.0 * self.radius + 5.0 * self.spacing {
-            return Some(direct(&cents[0]));
+            return Some(unjoined(&cents[0]));
         }
         let point = self.line.point_at(s);
         Some(Attachment {
             s,
             point,
             reach: (b - point).norm(),
+            base: *b,
             sure: true,
+            join,
         })
     }
 }
@@ -618,10 +678,105 @@ pub(crate) struct Attachment {
     pub point: Point3<f64>,
     /// Distance from the leaf's base to `point` (a petiole's span).
     pub reach: f64,
+    /// The leaf's base that was followed to the stem.
+    pub base: Point3<f64>,
     /// The leaf's base or petiole reaches the stem there (else a projection
     /// of a base far from the stem).
     pub sure: bool,
+    /// For a leaf followed down its petiole: where the petiole's pieces
+    /// join the main stem's ([`PetioleJoin`]).
+    pub join: Option<PetioleJoin>,
 }
+
+/// Where a petiole's slice pieces join the main stem's, and how well its
+/// line back to the centreline is conditioned.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PetioleJoin {
+    /// Arc length of the main piece the petiole's first piece is linked
+    /// to. It lies above the node, by about the stem radius times the
+    /// cotangent of the petiole's angle plus the gap at which the petiole
+    /// parts from the stem's surface: similar for a plant's leaves.
+    pub s: f64,
+    /// The petiole line is long enough ([`JOIN_MIN_PIECES`] pieces) and
+    /// steep enough across the stem ([`JOIN_MIN_ANGLE_DEG`]) for its
+    /// closest approach to the centreline to mean something.
+    pub conditioned: bool,
+}
+
+/// Re-measures petiole attachments from their joins with the main stem.
+///
+/// A petiole's own line back to the centreline is short, and an arc
+/// (petioles bend up towards the blade): its closest approach misses the
+/// node by a good part of the stem radius, and by several radii when the
+/// line runs nearly along the stem. The join (where the petiole's slice
+/// pieces link to the main stem's) is measured well, and its gap above the
+/// node is about the same for a plant's petioles: each petiole attachment
+/// becomes its join less the median gap of the conditioned ones (at least
+/// [`POOL_MIN_JOINS`]). Measured on the synthetic set with true labels,
+/// seeds 1-3: stem height MAPE chilli 1.95 → 0.4 %, tomato 0.75 → 0.5 %
+/// (docs/traits.md).
+///
+/// In a plant whose leaves mostly attach through petioles, a leaf whose
+/// base sits on the main chain above every join is the top leaf: past the
+/// top node the chain follows the largest piece, and the top leaf's
+/// petiole is larger than the stem's apex stub, so the chain climbed it.
+/// Its petiole's join is where the centreline leaves the stem's line
+/// above the top join (`top_join_of`, [`StemModel::top_petiole_join`]), and
+/// it attaches there less the gap, not at its blade's base (up to a
+/// petiole's length above the node).
+pub(crate) fn pool_petiole_joins(
+    atts: &mut [Option<Attachment>],
+    length: f64,
+    point_at: impl Fn(f64) -> Point3<f64>,
+    top_join_of: impl Fn(f64, &Point3<f64>, f64) -> Option<f64>,
+) {
+    let gaps: Vec<f64> = atts
+        .iter()
+        .flatten()
+        .filter_map(|a| a.join.filter(|j| j.conditioned).map(|j| j.s - a.s))
+        .collect();
+    if gaps.len() < POOL_MIN_JOINS {
+        return;
+    }
+    let Some(gap) = median(&gaps) else {
+        return;
+    };
+    let gap = gap.max(0.0);
+    let sure = atts.iter().flatten().filter(|a| a.sure).count();
+    let joined = atts.iter().flatten().filter(|a| a.join.is_some()).count();
+    let top_join = atts
+        .iter()
+        .flatten()
+        .filter_map(|a| a.join.map(|j| j.s))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let set = |a: &mut Attachment, s: f64| {
+        let s = s.clamp(0.0, length);
+        let point = point_at(s);
+        a.reach = (a.base - point).norm();
+        a.s = s;
+        a.point = point;
+    };
+    for a in atts.iter_mut().flatten() {
+        match a.join {
+            Some(j) => set(a, j.s - gap),
+            None if a.sure && 2 * joined >= sure && a.s > top_join => {
+                if let Some(j) = top_join_of(top_join, &a.base, a.s) {
+                    set(a, j - gap);
+                }
+            }
+            None => {}
+        }
+    }
+}
+
+/// Fewest conditioned joins for [`pool_petiole_joins`].
+pub(crate) const POOL_MIN_JOINS: usize = 3;
+
+/// Fewest petiole pieces for a conditioned [`PetioleJoin`].
+pub(crate) const JOIN_MIN_PIECES: usize = 4;
+/// Smallest angle between petiole and stem for a conditioned
+/// [`PetioleJoin`]; near-parallel lines meet the centreline anywhere.
+pub(crate) const JOIN_MIN_ANGLE_DEG: f64 = 25.0;
 
 /// The centreline as a least-squares cubic B-spline with knots about
 /// [`KNOT_RADII`] stem radii apart (at least 20 spacings): ring centres
@@ -820,6 +975,91 @@ fn closest_segment_ray(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn att(s: f64, sure: bool, join: Option<(f64, bool)>) -> Option<Attachment> {
+        Some(Attachment {
+            s,
+            point: Point3::new(0.0, 0.0, s),
+            reach: 1.0,
+            base: Point3::new(1.0, 0.0, s),
+            sure,
+            join: join.map(|(s, conditioned)| PetioleJoin { s, conditioned }),
+        })
+    }
+
+    #[test]
+    fn petiole_joins_less_the_median_gap() {
+        // Four conditioned petioles whose joins sit 1.0 ± 0.2 above their
+        // lines' estimates, one near-parallel petiole whose line slid to the
+        // base, and a top leaf whose base is on the chain above every join.
+        let mut atts = vec![
+            att(1.0, true, Some((2.2, true))),
+            att(2.0, true, Some((2.9, true))),
+            att(3.0, true, Some((4.0, true))),
+            att(4.0, true, Some((5.1, true))),
+            att(0.0, true, Some((6.0, false))),
+            att(9.5, true, None),
+            None,
+        ];
+        pool_petiole_joins(
+            &mut atts,
+            10.0,
+            |s| Point3::new(0.0, 0.0, s),
+            |_, _, _| Some(6.5),
+        );
+        let s: Vec<f64> = atts.iter().flatten().map(|a| a.s).collect();
+        // Median gap of 1.1, 0.9, 1.0, 1.1 is 1.05; the chain leaves the
+        // stem's line at 6.5.
+        let want = [1.15, 1.85, 2.95, 4.05, 4.95, 5.45];
+        for (g, w) in s.iter().zip(want) {
+            assert!((g - w).abs() < 1e-9, "{s:?}");
+        }
+        let a = atts[4].unwrap();
+        assert!((a.point.z - 4.95).abs() < 1e-9);
+        assert!((a.reach - (a.base - a.point).norm()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn too_few_conditioned_joins_change_nothing() {
+        let mut atts = vec![
+            att(1.0, true, Some((2.2, true))),
+            att(2.0, true, Some((2.9, true))),
+            att(0.0, true, Some((6.0, false))),
+            att(9.5, true, None),
+        ];
+        let before: Vec<f64> = atts.iter().flatten().map(|a| a.s).collect();
+        pool_petiole_joins(
+            &mut atts,
+            10.0,
+            |s| Point3::new(0.0, 0.0, s),
+            |_, _, _| Some(6.5),
+        );
+        let after: Vec<f64> = atts.iter().flatten().map(|a| a.s).collect();
+        assert_eq!(before, after);
+    }
+
+    #[test]
+    fn a_sessile_plant_keeps_its_top_leaf_on_the_chain() {
+        // Most leaves attach without petioles: a base on the chain above
+        // the few joins is a leaf of the stem, not a petiole climbed.
+        let mut atts = vec![
+            att(1.0, true, Some((2.0, true))),
+            att(2.0, true, Some((3.0, true))),
+            att(3.0, true, Some((4.0, true))),
+            att(4.5, true, None),
+            att(5.5, true, None),
+            att(6.5, true, None),
+            att(7.5, true, None),
+        ];
+        pool_petiole_joins(
+            &mut atts,
+            10.0,
+            |s| Point3::new(0.0, 0.0, s),
+            |_, _, _| Some(6.5),
+        );
+        let a = atts.iter().flatten().last().unwrap();
+        assert_eq!(a.s, 7.5);
+    }
 
     #[test]
     fn thin_tail_finds_a_petiole_past_the_top_node() {
