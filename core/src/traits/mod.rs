@@ -139,7 +139,7 @@ pub struct TraitsOptions {
     /// A petiole's attachment is where its pieces join the main stem's
     /// less the plant's median gap between join and node, measured on the
     /// petioles whose lines back to the centreline are well conditioned
-    /// ([`stem::pool_petiole_joins`]); otherwise each petiole's own line.
+    /// (`pool_petiole_joins` in `traits/stem.rs`); otherwise each petiole's own line.
     /// Default true.
     pub attach_pool_joins: bool,
 }
