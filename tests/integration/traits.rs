@@ -35,6 +35,15 @@ fn traits_of(p: &SynthPlant) -> PlantTraits {
     measure(&input, &TraitsOptions::default()).unwrap()
 }
 
+/// Measured stem height and its absolute percentage error.
+fn stem_height_ape(t: &PlantTraits, p: &SynthPlant) -> (f64, f64) {
+    let h = t.plant.stem_height.expect("stem height");
+    (
+        h,
+        100.0 * (h - p.truth.stem_height).abs() / p.truth.stem_height,
+    )
+}
+
 fn rel(a: Option<f64>, b: Option<f64>) -> f64 {
     match (a, b) {
         (Some(a), Some(b)) => (a - b).abs() / a.abs().max(b.abs()).max(1e-12),
@@ -207,8 +216,7 @@ fn stem_height_of_young_stemmed_plants_within_three_percent() {
         // The evaluation's density (150 000 points; traits_eval).
         let p = crate::common::eval_plant(sp, 0.3, seed);
         let t = traits_of(&p);
-        let h = t.plant.stem_height.expect("stem height");
-        let ape = 100.0 * (h - p.truth.stem_height).abs() / p.truth.stem_height;
+        let (h, ape) = stem_height_ape(&t, &p);
         eprintln!(
             "{sp:?} seed {seed}: stem {h:.3} vs {:.3} cm ({ape:.2} %)",
             p.truth.stem_height
@@ -233,8 +241,7 @@ fn stem_height_of_a_cauliflower_from_its_petioles_joins() {
     for (stage, seed, tol) in [(0.3, 1, 6.0), (0.8, 2, 15.0)] {
         let p = crate::common::eval_plant(Species::Cauliflower, stage, seed);
         let t = traits_of(&p);
-        let h = t.plant.stem_height.expect("stem height");
-        let ape = 100.0 * (h - p.truth.stem_height).abs() / p.truth.stem_height;
+        let (h, ape) = stem_height_ape(&t, &p);
         eprintln!(
             "cauliflower {stage} seed {seed}: stem {h:.3} vs {:.3} cm ({ape:.2} %)",
             p.truth.stem_height
@@ -256,8 +263,7 @@ fn young_lettuce_stem_base_on_the_axis() {
     let t = traits_of(&p);
     let b = nalgebra::Point3::from(t.plant.stem_base.expect("stem base"));
     let off = (b - p.truth.stem.base_model).norm() / p.truth.frame.scale;
-    let h = t.plant.stem_height.expect("stem height");
-    let ape = 100.0 * (h - p.truth.stem_height).abs() / p.truth.stem_height;
+    let (h, ape) = stem_height_ape(&t, &p);
     eprintln!(
         "base {off:.3} cm off; stem {h:.3} vs {:.3} cm ({ape:.2} %)",
         p.truth.stem_height
@@ -302,9 +308,8 @@ fn sparse_stem_is_followed_past_its_petioles() {
     o.transform = Some(Similarity::random(111));
     let p = synth::generate(&o).unwrap();
     let t = traits_of(&p);
-    let h = t.plant.stem_height.expect("stem height");
+    let (h, ape) = stem_height_ape(&t, &p);
     let len = t.plant.stem_length.expect("stem length");
-    let ape = 100.0 * (h - p.truth.stem_height).abs() / p.truth.stem_height;
     eprintln!(
         "stem {h:.3} vs {:.3} cm ({ape:.2} %), length {len:.3} vs {:.3}",
         p.truth.stem_height, p.truth.stem.length

@@ -479,7 +479,7 @@ pub fn measure(input: &TraitsInput, opts: &TraitsOptions) -> Result<PlantTraits>
     let mut highest: Option<(f64, u32, Point3<f64>, bool)> = None;
     let mut spacings = Vec::new();
     let mut sigmas = Vec::new();
-    let atts: Vec<Option<stem::Attachment>> = measured
+    let mut atts: Vec<Option<stem::Attachment>> = measured
         .iter()
         .map(|(m, th)| {
             let sm = stem_model.as_ref()?;
@@ -490,7 +490,6 @@ pub fn measure(input: &TraitsInput, opts: &TraitsOptions) -> Result<PlantTraits>
             sm.attachment(&b, dir.as_ref(), &stem_pts, stem_index.as_ref()?)
         })
         .collect();
-    let mut atts = atts;
     // Petioles re-measured from their joins with the main stem.
     if let (Some(sm), true) = (stem_model.as_ref(), opts.attach_pool_joins) {
         stem::pool_petiole_joins(

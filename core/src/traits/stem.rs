@@ -516,7 +516,7 @@ impl StemModel {
             self.project(&Point3::from(jc.sum / jc.count as f64)).0
         };
         // Where the petiole's line is no use, its join still is.
-        let unjoined = |p: &Point3<f64>| Attachment {
+        let join_only = |p: &Point3<f64>| Attachment {
             join: Some(PetioleJoin {
                 s: junction,
                 conditioned: false,
@@ -533,7 +533,7 @@ impl StemModel {
             })
             .collect();
         if cents.len() < 2 {
-            return Some(unjoined(&cents[0]));
+            return Some(join_only(&cents[0]));
         }
         let half = cents.len() / 2;
         let pa = Point3::from(
@@ -550,7 +550,7 @@ impl StemModel {
         );
         let dir = pb - pa;
         if dir.norm() <= 1e-12 {
-            return Some(unjoined(&cents[0]));
+            return Some(join_only(&cents[0]));
         }
         let dir = dir.normalize();
         // Closest approach of the backward petiole line to the centreline.
@@ -574,7 +574,7 @@ impl StemModel {
             conditioned: branch.len() >= JOIN_MIN_PIECES && angle >= JOIN_MIN_ANGLE_DEG,
         });
         if d > 3.0 * self.radius + 5.0 * self.spacing {
-            return Some(unjoined(&cents[0]));
+            return Some(join_only(&cents[0]));
         }
         let point = self.line.point_at(s);
         Some(Attachment {
@@ -713,8 +713,8 @@ pub(crate) struct PetioleJoin {
 /// node is about the same for a plant's petioles: each petiole attachment
 /// becomes its join less the median gap of the conditioned ones (at least
 /// [`POOL_MIN_JOINS`]). Measured on the synthetic set with true labels,
-/// seeds 1-3: stem height MAPE chilli 1.95 → 0.4 %, tomato 0.75 → 0.5 %
-/// (docs/traits.md).
+/// seeds 1-3: stem height MAPE cauliflower 30.4 → 7.1 %, chilli 1.95 →
+/// 0.4 %, tomato 0.75 → 0.5 % (docs/traits.md, "Session 13").
 ///
 /// In a plant whose leaves mostly attach through petioles, a leaf whose
 /// base sits on the main chain above every join is the top leaf: past the
@@ -987,6 +987,17 @@ mod tests {
         })
     }
 
+    /// Pools on a straight vertical centreline 10 long whose top leaf's
+    /// petiole leaves the stem's line at 6.5.
+    fn pool(atts: &mut [Option<Attachment>]) {
+        pool_petiole_joins(
+            atts,
+            10.0,
+            |s| Point3::new(0.0, 0.0, s),
+            |_, _, _| Some(6.5),
+        );
+    }
+
     #[test]
     fn petiole_joins_less_the_median_gap() {
         // Four conditioned petioles whose joins sit 1.0 ± 0.2 above their
@@ -1001,12 +1012,7 @@ mod tests {
             att(9.5, true, None),
             None,
         ];
-        pool_petiole_joins(
-            &mut atts,
-            10.0,
-            |s| Point3::new(0.0, 0.0, s),
-            |_, _, _| Some(6.5),
-        );
+        pool(&mut atts);
         let s: Vec<f64> = atts.iter().flatten().map(|a| a.s).collect();
         // Median gap of 1.1, 0.9, 1.0, 1.1 is 1.05; the chain leaves the
         // stem's line at 6.5.
@@ -1028,12 +1034,7 @@ mod tests {
             att(9.5, true, None),
         ];
         let before: Vec<f64> = atts.iter().flatten().map(|a| a.s).collect();
-        pool_petiole_joins(
-            &mut atts,
-            10.0,
-            |s| Point3::new(0.0, 0.0, s),
-            |_, _, _| Some(6.5),
-        );
+        pool(&mut atts);
         let after: Vec<f64> = atts.iter().flatten().map(|a| a.s).collect();
         assert_eq!(before, after);
     }
@@ -1051,12 +1052,7 @@ mod tests {
             att(6.5, true, None),
             att(7.5, true, None),
         ];
-        pool_petiole_joins(
-            &mut atts,
-            10.0,
-            |s| Point3::new(0.0, 0.0, s),
-            |_, _, _| Some(6.5),
-        );
+        pool(&mut atts);
         let a = atts.iter().flatten().last().unwrap();
         assert_eq!(a.s, 7.5);
     }
