@@ -421,7 +421,7 @@ impl StemModel {
     /// base beside the stem's line, a leaf of the stem's top.
     pub fn top_petiole_join(&self, s0: f64, base: &Point3<f64>, s_leaf: f64) -> Option<f64> {
         let len = self.line.length();
-        let span = self.radius.max(3.0 * self.spacing);
+        let span = self.tangent_span();
         if !(s0.is_finite() && s_leaf.is_finite() && span > 0.0 && span.is_finite()) {
             return None;
         }
@@ -438,6 +438,12 @@ impl StemModel {
             .map(|k| (s0 + k as f64 * step).min(len))
             .find(|&s| off(&self.line.point_at(s)) > self.radius)
             .or_else(|| (off(base) > 2.0 * self.radius).then_some(s0))
+    }
+
+    /// Half-span of the centreline tangents taken across a node (about a
+    /// stem radius, so ring-centre wobble does not turn them).
+    fn tangent_span(&self) -> f64 {
+        self.radius.max(3.0 * self.spacing)
     }
 
     /// Centreline length from the base to the stem apex.
@@ -565,9 +571,7 @@ impl StemModel {
             }
         }
         let (s, d) = best?;
-        let tangent = self
-            .line
-            .smooth_tangent(s, self.radius.max(3.0 * self.spacing));
+        let tangent = self.line.smooth_tangent(s, self.tangent_span());
         let angle = tangent.dot(&dir).abs().min(1.0).acos().to_degrees();
         let join = Some(PetioleJoin {
             s: junction,
@@ -653,9 +657,7 @@ impl StemModel {
     /// slides along it by the radius × the tilt).
     fn level_with(&self, p: &Point3<f64>) -> f64 {
         let (s0, q) = self.project(p);
-        let t = self
-            .line
-            .smooth_tangent(s0, self.radius.max(3.0 * self.spacing));
+        let t = self.line.smooth_tangent(s0, self.tangent_span());
         let tu = t.dot(&self.up);
         if tu < 0.3 {
             return s0;
