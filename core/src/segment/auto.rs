@@ -416,9 +416,12 @@ fn whorl_entry_width(widths: impl Iterator<Item = f64>) -> Option<f64> {
 
 /// Smallest running stem width the stem walk compares a child's width
 /// with, as a fraction of the stem diameter (lettuce 0.8 seed 2 with ground,
-/// cleaned: the running width from its 1-spacing base patch was 0.20
-/// against a stem diameter of 3.6, and the head, 9 leaf tips, failed the
-/// width-ratio gate at 12.3; ARI 0.309 → 0.516).
+/// cleaned: the running width was 0.20 against a stem diameter of 3.6, and
+/// the head, 9 leaf tips, failed the width-ratio gate at 12.3; ARI 0.309 →
+/// 0.516). The 0.20 came from 9 stray points that resumed the base's
+/// segment past its split (bins 2–3), which the skeleton no longer allows;
+/// there the running width is now the base patch's 4.39 and the floor does
+/// not fire. It stays for any base whose first slices are that thin.
 const RW_FLOOR: f64 = 0.5;
 
 /// Tilts (degrees) of the shape's up estimate tried by [`choose_up`] when

@@ -4,10 +4,13 @@
 //! Every working point inherits the segment of its shortest-path-tree
 //! predecessor. In each geodesic bin the points of one segment are split
 //! into connected components (graph edges inside the bin); when a segment
-//! falls apart into several components, it ends and each component starts a
-//! child segment. Components that hold several segments (two branches that
-//! touch again further out) keep their segments apart — labels follow the
-//! shortest paths — and the contact is recorded as a *rejoin*, which the
+//! falls apart into several components, it ends for good and each
+//! component starts a child segment; a point that still inherits it later
+//! (its predecessor lies before the split, over an edge that skips bins)
+//! joins a descendant in its component or starts a child of its own.
+//! Components that hold several segments (two branches that touch again
+//! further out) keep their segments apart — labels follow the shortest
+//! paths — and the contact is recorded as a *rejoin*, which the
 //! simplification uses to undo splits around holes.
 
 use std::collections::HashMap;
@@ -72,6 +75,7 @@ pub fn build(
     let mut seg_of = vec![NONE; n];
     let mut inh = vec![NONE; n];
     let mut parent = vec![NONE];
+    let mut ended = vec![false];
     let mut nodes: Vec<Node> = Vec::new();
     let mut rejoin_bins: HashMap<(u32, u32), u32> = HashMap::new();
     let mut local: HashMap<(u32, u32), usize> = HashMap::new();
@@ -104,36 +108,79 @@ pub fn build(
             });
             group_of.push(gi);
         }
+        // A segment that split in an earlier bin has ended; points that
+        // still inherit it (their predecessor lies before the split, over
+        // an edge that skips bins) join a descendant in the same
+        // component, else start a child of their own: an ended segment
+        // never resumes past its children.
+        let descends = |mut s: u32, from: u32| {
+            while s != NONE {
+                if s == from {
+                    return true;
+                }
+                s = parent[s as usize];
+            }
+            false
+        };
+        let mut into: Vec<usize> = (0..groups.len()).collect();
+        for gi in 0..groups.len() {
+            let (c, l) = groups[gi];
+            if ended[l as usize] {
+                if let Some(gj) = (0..groups.len()).find(|&gj| {
+                    let (c2, l2) = groups[gj];
+                    c2 == c && l2 != l && !ended[l2 as usize] && descends(l2, l)
+                }) {
+                    into[gi] = gj;
+                }
+            }
+        }
+        for gi in group_of.iter_mut() {
+            *gi = into[*gi];
+        }
         // Segment of every group: continue when the inherited segment has
         // one group in this bin, else start children.
         let mut per_label: HashMap<u32, u32> = HashMap::new();
-        for &(_, l) in &groups {
-            *per_label.entry(l).or_insert(0) += 1;
-        }
-        let mut group_seg = Vec::with_capacity(groups.len());
-        for &(_, l) in &groups {
-            if per_label[&l] == 1 {
-                group_seg.push(l);
-            } else {
-                parent.push(l);
-                group_seg.push((parent.len() - 1) as u32);
+        for (gi, &(_, l)) in groups.iter().enumerate() {
+            if into[gi] == gi {
+                *per_label.entry(l).or_insert(0) += 1;
             }
         }
-        let node_base = nodes.len();
-        for &s in &group_seg {
-            nodes.push(Node {
-                seg: s,
-                bin: b,
-                count: 0,
-                sum: Vector3::zeros(),
-                sumsq: 0.0,
-            });
+        let mut group_seg = vec![NONE; groups.len()];
+        for (gi, &(_, l)) in groups.iter().enumerate() {
+            if into[gi] != gi {
+                continue;
+            }
+            if per_label[&l] == 1 && !ended[l as usize] {
+                group_seg[gi] = l;
+            } else {
+                parent.push(l);
+                ended.push(false);
+                group_seg[gi] = (parent.len() - 1) as u32;
+            }
+        }
+        for (&l, &k) in &per_label {
+            if k > 1 {
+                ended[l as usize] = true;
+            }
+        }
+        let mut node_of = vec![usize::MAX; groups.len()];
+        for (gi, &s) in group_seg.iter().enumerate() {
+            if s != NONE {
+                node_of[gi] = nodes.len();
+                nodes.push(Node {
+                    seg: s,
+                    bin: b,
+                    count: 0,
+                    sum: Vector3::zeros(),
+                    sumsq: 0.0,
+                });
+            }
         }
         for (k, &p) in range.iter().enumerate() {
             let gi = group_of[k];
             let s = group_seg[gi];
             seg_of[p as usize] = s;
-            let nd = &mut nodes[node_base + gi];
+            let nd = &mut nodes[node_of[gi]];
             let c = points[p as usize].coords;
             nd.count += 1;
             nd.sum += c;
@@ -142,7 +189,9 @@ pub fn build(
         // Rejoins: components holding several segments.
         let mut by_comp: HashMap<u32, Vec<u32>> = HashMap::new();
         for (gi, &(c, _)) in groups.iter().enumerate() {
-            by_comp.entry(c).or_default().push(group_seg[gi]);
+            if group_seg[gi] != NONE {
+                by_comp.entry(c).or_default().push(group_seg[gi]);
+            }
         }
         for (_, segs) in by_comp {
             if segs.len() >= 2 && segs.len() <= 8 {
@@ -540,6 +589,42 @@ mod tests {
         // child branches; with it, three (0+1, 3, 4).
         assert_eq!(build(&points, &graph, &g, &pred, 1.0, 0.0).parent.len(), 5);
         assert_eq!(build(&points, &graph, &g, &pred, 1.0, 0.5).parent.len(), 4);
+    }
+
+    #[test]
+    fn an_ended_segment_never_resumes_past_its_children() {
+        // 0 → 1 (bins 0, 1) split in bin 2 into 2 and 3 (no edge between).
+        // In bin 3, 4 and 6 hang from 1 over edges that skip bin 2: 4 alone
+        // (a branch of its own from the junction), 6 beside 5, which
+        // continues 2.
+        let g: Vec<f64> = vec![0.5, 1.5, 2.5, 2.5, 3.5, 3.5, 3.6];
+        let points: Vec<Point3<f64>> = (0..g.len())
+            .map(|i| Point3::new(g[i], i as f64, 0.0))
+            .collect();
+        let edges = vec![
+            (0, 1, 1.0),
+            (1, 2, 1.0),
+            (1, 3, 1.0),
+            (1, 4, 2.0),
+            (2, 5, 1.0),
+            (1, 6, 2.1),
+            (5, 6, 1.0),
+        ];
+        let graph = Graph::from_edges(g.len(), edges);
+        let pred = vec![NONE, 0, 1, 1, 1, 2, 1];
+        let sk = build(&points, &graph, &g, &pred, 1.0, 0.0);
+        let root = sk.seg_of[1];
+        assert_eq!(sk.seg_of[0], root);
+        assert_ne!(sk.seg_of[2], sk.seg_of[3]);
+        assert_eq!(sk.parent[sk.seg_of[2] as usize], root);
+        let s4 = sk.seg_of[4];
+        assert_ne!(s4, root, "the split segment resumed");
+        assert_eq!(sk.parent[s4 as usize], root);
+        assert!(s4 != sk.seg_of[2] && s4 != sk.seg_of[3]);
+        assert_eq!(sk.seg_of[6], sk.seg_of[5], "joins the child beside it");
+        assert_eq!(sk.seg_of[5], sk.seg_of[2]);
+        // Every node belongs to a real segment.
+        assert!(sk.nodes.iter().all(|n| n.seg != NONE && n.count > 0));
     }
 
     #[test]
