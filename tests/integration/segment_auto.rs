@@ -122,6 +122,35 @@ fn maize_top_leaf_is_not_walked_as_stem() {
     assert!(ari >= 0.95, "ARI {ari:.3}");
 }
 
+/// Two maize leaves that cross: the shortest paths reach the outer half of
+/// leaf 4 through leaf 6, and the fused-leaf split made it a seventh leaf
+/// (ARI 0.767, 7 of 6 leaves). It touches no stem point and begins past
+/// the middle of leaf 4's geodesic span, so it joins leaf 4 (0.906, 6).
+#[test]
+fn a_crossed_leafs_outer_part_rejoins_its_leaf() {
+    let p = crate::common::eval_plant(Species::Maize, 0.3, 3);
+    let opts = AutoOptions {
+        up: Some(p.truth.frame.up),
+        ..Default::default()
+    };
+    let s = segment(&p.cloud, &opts).unwrap();
+    check_consistency(&s, p.cloud.len());
+    let (ari, organ) = score(&p, &s);
+    eprintln!(
+        "maize 0.3 seed 3: ARI {ari:.3} organ {organ:.3} leaves {}",
+        s.leaf_count()
+    );
+    assert_eq!(s.leaf_count(), p.truth.leaf_count);
+    assert!(ari >= 0.88, "ARI {ari:.3}");
+    assert!(
+        s.notes
+            .iter()
+            .any(|n| n.contains("detached leaf fragments")),
+        "{:?}",
+        s.notes
+    );
+}
+
 /// A mature lettuce on the ground, cleaned (ground and outliers removed):
 /// its short stem hides under the leaves, so the base is a small patch
 /// whose running width (one spacing) made the stem walk reject the head

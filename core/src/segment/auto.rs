@@ -631,6 +631,88 @@ fn petiole_end_at(bins: &[u32], widths: &[f64], thr: f64, delta: f64) -> Option<
     Some(hinge.clamp(lo.min(coarse), coarse))
 }
 
+/// Joins every detached fragment to the leaf it continues (see the call in
+/// [`segment_points`]): leaf `l` with no graph edge to a stem point, whose
+/// most-adjacent leaf `t` is not an apex leaf, and whose smallest geodesic
+/// distance lies past the middle of `t`'s geodesic span. Leaf ids are
+/// renumbered `1..=n` in order; returns `(n, fragments joined)`.
+fn merge_detached_fragments(
+    graph: &graph::Graph,
+    g: &[f64],
+    organ: &[u8],
+    leaf: &mut [u32],
+    apex: &[bool],
+    n_leaves: usize,
+) -> (usize, usize) {
+    let n = n_leaves + 1;
+    let mut stem_edges = vec![0u64; n];
+    let mut points = vec![0u64; n];
+    let mut g_lo = vec![f64::INFINITY; n];
+    let mut g_hi = vec![f64::NEG_INFINITY; n];
+    let mut shared: Vec<HashMap<u32, u64>> = vec![HashMap::new(); n];
+    for i in 0..leaf.len() {
+        let l = leaf[i] as usize;
+        if l == 0 || l >= n {
+            continue;
+        }
+        points[l] += 1;
+        if g[i].is_finite() {
+            g_lo[l] = g_lo[l].min(g[i]);
+            g_hi[l] = g_hi[l].max(g[i]);
+        }
+        for (j, _) in graph.neighbors(i) {
+            match (organ[j], leaf[j]) {
+                (ORGAN_STEM, _) => stem_edges[l] += 1,
+                (ORGAN_LEAF, k) if k > 0 && k as usize != l => {
+                    *shared[l].entry(k).or_insert(0) += 1;
+                }
+                _ => {}
+            }
+        }
+    }
+    let mut uf = graph::UnionFind::new(n);
+    let mut order: Vec<usize> = (1..n).filter(|&l| points[l] > 0).collect();
+    order.sort_by_key(|&l| (points[l], l));
+    let mut joined = 0;
+    for &l in &order {
+        if stem_edges[l] > 0 {
+            continue;
+        }
+        let Some((&t, _)) = shared[l]
+            .iter()
+            .max_by_key(|(&k, &v)| (v, std::cmp::Reverse(k)))
+        else {
+            continue;
+        };
+        let t = t as usize;
+        let past_middle = g_lo[l] - g_lo[t] > 0.5 * (g_hi[t] - g_lo[t]);
+        if past_middle && !apex.get(t).copied().unwrap_or(true) {
+            let (a, b) = (uf.find(l as u32), uf.find(t as u32));
+            if a != b {
+                uf.union(a, b);
+                joined += 1;
+            }
+        }
+    }
+    if joined == 0 {
+        return (n_leaves, 0);
+    }
+    let mut new_id: HashMap<u32, u32> = HashMap::new();
+    for l in 1..n as u32 {
+        if points[l as usize] > 0 {
+            let r = uf.find(l);
+            let next = new_id.len() as u32 + 1;
+            new_id.entry(r).or_insert(next);
+        }
+    }
+    for l in leaf.iter_mut() {
+        if *l > 0 && (*l as usize) < n {
+            *l = new_id[&uf.find(*l)];
+        }
+    }
+    (new_id.len(), joined)
+}
+
 /// [`segment`] on bare positions.
 pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segmentation> {
     opts.validate()?;
@@ -1380,6 +1462,46 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         }
         next as usize
     };
+    // Apex leaves: mostly made of the leaf subtrees leaving the chain's last
+    // branch, or of the top leaf past the stem's end.
+    let apex_root: std::collections::HashSet<u32> = leaf_roots
+        .iter()
+        .copied()
+        .filter(|&r| tree.parent[r as usize] == last)
+        .collect();
+    let apex_leaves = |w_leaf: &[u32], n_leaves: usize| -> Vec<bool> {
+        let mut votes = vec![(0usize, 0usize); n_leaves + 1];
+        for (i, &wl) in w_leaf.iter().enumerate() {
+            let l = wl as usize;
+            let sg = sk.seg_of[i];
+            if l == 0 || sg == NONE {
+                continue;
+            }
+            let r = tree.rep[sg as usize];
+            let at_apex = r == last
+                || leaf_of_branch
+                    .get(&r)
+                    .is_some_and(|&(ri, _)| apex_root.contains(&leaf_roots[ri as usize]));
+            votes[l].1 += 1;
+            votes[l].0 += usize::from(at_apex);
+        }
+        votes.iter().map(|&(a, t)| t > 0 && 2 * a > t).collect()
+    };
+    // Detached fragments: a leaf with no graph edge to the stem (petioles
+    // included) that begins past the middle of the geodesic span of the
+    // leaf it shares the most edges with, that leaf not at the apex, is
+    // that leaf's outer part, reached through a leaf crossing it (maize 0.3
+    // seed 3: the tip of leaf 4, reached through leaf 6, was a seventh
+    // leaf). Apex leaves are left alone: in a rosette the young leaves
+    // hang off the fused apex without touching the stem.
+    let apex = apex_leaves(&w_leaf, n_leaves);
+    let (n_leaves, merged) =
+        merge_detached_fragments(&g_graph, &g, &w_organ, &mut w_leaf, &apex, n_leaves);
+    if merged > 0 {
+        notes.push(format!(
+            "{merged} detached leaf fragments joined the leaf they continue"
+        ));
+    }
     // Fused leaf clusters at the stem's apex: each decomposed again from
     // its own base with the normal-angle edge cost (see `resplit`).
     let n_leaves = if opts.resplit_angle > 0.0 && n_leaves > 0 {
@@ -1404,27 +1526,7 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
         // end), where a rosette's young leaves stay nested and fused. Not
         // the others: there the split also parts single leaves (chilli,
         // maize, cauliflower; docs/segmentation.md).
-        let apex_root: std::collections::HashSet<u32> = leaf_roots
-            .iter()
-            .copied()
-            .filter(|&r| tree.parent[r as usize] == last)
-            .collect();
-        let mut votes = vec![(0usize, 0usize); n_leaves + 1];
-        for (i, &wl) in w_leaf.iter().enumerate() {
-            let l = wl as usize;
-            let sg = sk.seg_of[i];
-            if l == 0 || sg == NONE {
-                continue;
-            }
-            let r = tree.rep[sg as usize];
-            let at_apex = r == last
-                || leaf_of_branch
-                    .get(&r)
-                    .is_some_and(|&(ri, _)| apex_root.contains(&leaf_roots[ri as usize]));
-            votes[l].1 += 1;
-            votes[l].0 += usize::from(at_apex);
-        }
-        let candidate: Vec<bool> = votes.iter().map(|&(a, t)| t > 0 && 2 * a > t).collect();
+        let candidate = apex_leaves(&w_leaf, n_leaves);
         let n = resplit::resplit(
             &wp,
             &g_graph,
@@ -1535,11 +1637,67 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
 }
 #[cfg(test)]
 mod tests {
-    use super::{petiole_end_at, segment, whorl_entry_width, AutoOptions, Slice};
+    use super::{
+        merge_detached_fragments, petiole_end_at, segment, whorl_entry_width, AutoOptions, Slice,
+    };
     use crate::cloud::PointCloud;
     use crate::segment::{ORGAN_LEAF, ORGAN_STEM};
     use nalgebra::{Matrix3, Point3, Vector3};
     use std::f64::consts::TAU;
+
+    #[test]
+    fn a_detached_fragment_past_a_leafs_middle_joins_it() {
+        // Stem 0-1; leaf 1 = 2..=11 (g 2..11) off the stem; leaf 2 = 12..=14
+        // (g 9..11) beside leaf 1's outer part, no stem edge: a fragment;
+        // leaf 3 = 15-16 (g 3, 4) beside leaf 1's base: a young leaf, kept;
+        // leaf 5 = 19..=24 (g 2..7) an apex leaf, and leaf 4 = 17-18
+        // (g 10, 11) past its middle: kept, apex leaves are left alone.
+        let mut g = vec![0.0, 1.0];
+        g.extend((2..=11).map(f64::from));
+        g.extend([9.0, 10.0, 11.0, 3.0, 4.0, 10.0, 11.0]);
+        g.extend((2..=7).map(f64::from));
+        let mut edges = vec![(0, 1, 1.0), (1, 2, 1.0), (1, 19, 1.0)];
+        edges.extend((2..11).map(|i| (i, i + 1, 1.0)));
+        edges.extend([(12, 13, 1.0), (13, 14, 1.0), (12, 9, 1.0), (13, 10, 1.0)]);
+        edges.extend([(15, 16, 1.0), (15, 3, 1.0), (16, 4, 1.0)]);
+        edges.extend((19..24).map(|i| (i, i + 1, 1.0)));
+        edges.extend([(17, 18, 1.0), (17, 24, 1.0)]);
+        let graph = super::graph::Graph::from_edges(g.len(), edges);
+        let mut organ = vec![ORGAN_LEAF; g.len()];
+        organ[0] = ORGAN_STEM;
+        organ[1] = ORGAN_STEM;
+        let mut leaf = vec![0u32; g.len()];
+        for (i, l) in leaf.iter_mut().enumerate().skip(2) {
+            *l = match i {
+                2..=11 => 1,
+                12..=14 => 2,
+                15 | 16 => 3,
+                17 | 18 => 4,
+                _ => 5,
+            };
+        }
+        let apex = vec![false, false, false, false, false, true];
+        let (n, joined) = merge_detached_fragments(&graph, &g, &organ, &mut leaf, &apex, 5);
+        assert_eq!((n, joined), (4, 1));
+        assert!((12..=14).all(|i| leaf[i] == leaf[2]));
+        assert!(leaf[15] != leaf[2] && leaf[17] != leaf[19] && leaf[17] != leaf[2]);
+        let mut ids: Vec<u32> = leaf[2..].to_vec();
+        ids.sort_unstable();
+        ids.dedup();
+        assert_eq!(ids, vec![1, 2, 3, 4]);
+        assert_eq!(&leaf[..2], &[0, 0]);
+        // With leaf 1 at the apex nothing is joined.
+        let mut leaf2 = leaf.clone();
+        let (n2, j2) = merge_detached_fragments(
+            &graph,
+            &g,
+            &organ,
+            &mut leaf2,
+            &[false, true, true, true, true],
+            4,
+        );
+        assert_eq!((n2, j2), (4, 0));
+    }
 
     fn slice_of(points: &[Vector3<f64>]) -> Slice {
         Slice {
