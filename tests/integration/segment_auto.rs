@@ -40,15 +40,21 @@ fn score_truth(organ: &[u8], leaf: &[u32], s: &Segmentation) -> (f64, f64) {
 }
 
 /// Segments `p` with its true up axis (as the cleaner provides it from the
-/// ground), checks the result's consistency, prints and returns
-/// (ARI over plant points, organ accuracy).
-fn segment_and_score(p: &SynthPlant, label: &str) -> (f64, f64) {
+/// ground) and checks the result's consistency.
+fn segment_known_up(p: &SynthPlant) -> Segmentation {
     let opts = AutoOptions {
         up: Some(p.truth.frame.up),
         ..Default::default()
     };
     let s = segment(&p.cloud, &opts).unwrap();
     check_consistency(&s, p.cloud.len());
+    s
+}
+
+/// [`segment_known_up`], then prints and returns
+/// (ARI over plant points, organ accuracy).
+fn segment_and_score(p: &SynthPlant, label: &str) -> (f64, f64) {
+    let s = segment_known_up(p);
     let (ari, organ) = score(p, &s);
     eprintln!(
         "{label}: ARI {ari:.3} organ {organ:.3} leaves {} / {}",
@@ -129,12 +135,7 @@ fn maize_top_leaf_is_not_walked_as_stem() {
 #[test]
 fn a_crossed_leafs_outer_part_rejoins_its_leaf() {
     let p = crate::common::eval_plant(Species::Maize, 0.3, 3);
-    let opts = AutoOptions {
-        up: Some(p.truth.frame.up),
-        ..Default::default()
-    };
-    let s = segment(&p.cloud, &opts).unwrap();
-    check_consistency(&s, p.cloud.len());
+    let s = segment_known_up(&p);
     let (ari, organ) = score(&p, &s);
     eprintln!(
         "maize 0.3 seed 3: ARI {ari:.3} organ {organ:.3} leaves {}",
@@ -205,12 +206,7 @@ fn raw_forty_thousand_points_keep_their_leaves_whole() {
         (Species::Chilli, 0.8, 2, false),
     ] {
         let p = crate::common::synth_plant(sp, stage, seed, 40_000, 6, None);
-        let opts = AutoOptions {
-            up: Some(p.truth.frame.up),
-            ..Default::default()
-        };
-        let s = segment(&p.cloud, &opts).unwrap();
-        check_consistency(&s, p.cloud.len());
+        let s = segment_known_up(&p);
         let (ari, organ) = score(&p, &s);
         let label = format!("{sp} {stage} seed {seed}");
         eprintln!(
