@@ -1676,6 +1676,7 @@ mod tests {
                 _ => 5,
             };
         }
+        let labels = leaf.clone();
         let apex = vec![false, false, false, false, false, true];
         let (n, joined) = merge_detached_fragments(&graph, &g, &organ, &mut leaf, &apex, 5);
         assert_eq!((n, joined), (4, 1));
@@ -1686,17 +1687,12 @@ mod tests {
         ids.dedup();
         assert_eq!(ids, vec![1, 2, 3, 4]);
         assert_eq!(&leaf[..2], &[0, 0]);
-        // With leaf 1 at the apex nothing is joined.
-        let mut leaf2 = leaf.clone();
-        let (n2, j2) = merge_detached_fragments(
-            &graph,
-            &g,
-            &organ,
-            &mut leaf2,
-            &[false, true, true, true, true],
-            4,
-        );
-        assert_eq!((n2, j2), (4, 0));
+        // With leaf 1 at the apex too, nothing is joined.
+        let mut leaf2 = labels.clone();
+        let apex2 = vec![false, true, false, false, false, true];
+        let (n2, j2) = merge_detached_fragments(&graph, &g, &organ, &mut leaf2, &apex2, 5);
+        assert_eq!((n2, j2), (5, 0));
+        assert_eq!(leaf2, labels);
     }
 
     fn slice_of(points: &[Vector3<f64>]) -> Slice {
