@@ -225,6 +225,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     }
                     println!("   params {:?}", seg.parameters);
                     println!("   timings {:?}", seg.timings);
+                    for note in &seg.notes {
+                        println!("   note: {note}");
+                    }
                 }
                 rows.push(Row {
                     species: sp,
