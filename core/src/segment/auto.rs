@@ -82,9 +82,16 @@ pub struct AutoOptions {
     /// longer tip is the top leaf. Default 3.
     pub apex_max: f64,
     /// Leaves with fewer points than this fraction of the median leaf are
-    /// fragments and join their best-connected neighbour. Default 0.1
-    /// (the smallest true leaf of the synthetic set is 17 % of the median).
+    /// fragments and join their best-connected neighbour. Default 0.06:
+    /// the smallest true leaf of the synthetic set is 17 % of the median,
+    /// but young leaves of the real TrackPlant3D scans are 6–10 % of it
+    /// (0.1 merged them; docs/segmentation.md).
     pub min_leaf_fraction: f64,
+    /// The same for a leaf with no graph edge to a stem point (petioles
+    /// included): a young leaf grows from the stem, a sliver of another
+    /// leaf need not touch it. Default 0.1; never below
+    /// `min_leaf_fraction`.
+    pub min_loose_leaf_fraction: f64,
     /// Weight λ of the normal-angle edge cost (`length + λ·s·angle`, per
     /// radian) used to re-split fused leaf clusters; 0 disables the
     /// re-split. Default 2.
@@ -103,7 +110,8 @@ impl Default for AutoOptions {
             min_branch_points: 25,
             split_ratio: 4.0,
             apex_max: 3.0,
-            min_leaf_fraction: 0.1,
+            min_leaf_fraction: 0.06,
+            min_loose_leaf_fraction: 0.1,
             resplit_angle: 2.0,
         }
     }
@@ -167,6 +175,14 @@ impl AutoOptions {
             return Err(Error::option(
                 "min_leaf_fraction",
                 format!("must be in [0, 1], got {}", self.min_leaf_fraction),
+            ));
+        }
+        if !(self.min_loose_leaf_fraction.is_finite()
+            && (0.0..=1.0).contains(&self.min_loose_leaf_fraction))
+        {
+            return Err(Error::option(
+                "min_loose_leaf_fraction",
+                format!("must be in [0, 1], got {}", self.min_loose_leaf_fraction),
             ));
         }
         if !(self.resplit_angle.is_finite() && (0.0..=1000.0).contains(&self.resplit_angle)) {
@@ -629,6 +645,100 @@ fn petiole_end_at(bins: &[u32], widths: &[f64], thr: f64, delta: f64) -> Option<
     let hinge = (bins[j] as f64 + 0.5 - (widths[j] - wp) / slope) * delta;
     let lo = bins[j].saturating_sub(2) as f64 * delta;
     Some(hinge.clamp(lo.min(coarse), coarse))
+}
+
+/// Joins every crumb — a leaf with fewer points (working points weighted by
+/// the input points they stand for, `counts`) than `fraction` of the median
+/// leaf, or than `loose_fraction` of it when no graph edge joins it to a
+/// stem point — to the label it shares the most graph edges with: another
+/// leaf, or the stem (its points become stem). A crumb voting for a crumb follows
+/// the chain. Leaf ids are renumbered `1..=n` in order; returns
+/// `(n, crumbs merged)`.
+fn merge_crumbs(
+    graph: &graph::Graph,
+    counts: &[u32],
+    organ: &mut [u8],
+    leaf: &mut [u32],
+    n_leaves: usize,
+    fraction: f64,
+    loose_fraction: f64,
+) -> (usize, usize) {
+    let m = leaf.len();
+    let mut size = vec![0u64; n_leaves + 1];
+    let mut stem_edges = vec![0u64; n_leaves + 1];
+    for (i, &l) in leaf.iter().enumerate() {
+        let l = l as usize;
+        if l > 0 && l <= n_leaves {
+            size[l] += counts[i] as u64;
+            stem_edges[l] += graph
+                .neighbors(i)
+                .filter(|&(j, _)| organ[j] == ORGAN_STEM)
+                .count() as u64;
+        }
+    }
+    let mut sorted: Vec<u64> = size[1..].iter().copied().filter(|&c| c > 0).collect();
+    sorted.sort_unstable();
+    let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0) as f64;
+    // Target label per crumb: u32::MAX = stem.
+    const STEM: u32 = u32::MAX;
+    let mut votes: Vec<HashMap<u32, u32>> = vec![HashMap::new(); n_leaves + 1];
+    let is_crumb = |id: usize| {
+        let below = |f: f64| (size[id] as f64) < f * median;
+        size[id] > 0 && (below(fraction) || (stem_edges[id] == 0 && below(loose_fraction)))
+    };
+    for i in 0..m {
+        let id = leaf[i] as usize;
+        if id == 0 || id > n_leaves || !is_crumb(id) {
+            continue;
+        }
+        for (j, _) in graph.neighbors(i) {
+            let key = match (organ[j], leaf[j]) {
+                (ORGAN_LEAF, l) if l as usize != id && l > 0 => l,
+                (ORGAN_STEM, _) => STEM,
+                _ => continue,
+            };
+            *votes[id].entry(key).or_insert(0) += 1;
+        }
+    }
+    let mut target: HashMap<u32, u32> = HashMap::new();
+    for (id, v) in votes.iter().enumerate() {
+        if let Some((&t, _)) = v.iter().max_by_key(|(&k, &v)| (v, std::cmp::Reverse(k))) {
+            target.insert(id as u32, t);
+        }
+    }
+    // Follow chains (a crumb voting for another crumb).
+    let resolve = |mut id: u32| -> u32 {
+        for _ in 0..64 {
+            match target.get(&id) {
+                Some(&t) if t != STEM => id = t,
+                Some(_) => return STEM,
+                None => return id,
+            }
+        }
+        id
+    };
+    let mut new_id = vec![0u32; n_leaves + 1];
+    let mut next = 0u32;
+    for id in 1..=n_leaves as u32 {
+        if size[id as usize] > 0 && !target.contains_key(&id) {
+            next += 1;
+            new_id[id as usize] = next;
+        }
+    }
+    for i in 0..m {
+        let l = leaf[i];
+        if l == 0 || l as usize > n_leaves {
+            continue;
+        }
+        let r = resolve(l);
+        if r == STEM || new_id[r as usize] == 0 {
+            organ[i] = ORGAN_STEM;
+            leaf[i] = 0;
+        } else {
+            leaf[i] = new_id[r as usize];
+        }
+    }
+    (next as usize, target.len())
 }
 
 /// Joins every detached fragment to the leaf it continues (see the call in
@@ -1383,85 +1493,23 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
     // Crumbs: leaves far smaller than the median leaf (bits of stem surface
     // between holes, a sliver of a neighbouring leaf) join the label they
     // share the most graph edges with (stem or leaf); ids are renumbered.
-    let n_leaves = {
-        let mut size = vec![0u64; n_leaves + 1];
-        for i in 0..m {
-            if w_leaf[i] > 0 {
-                size[w_leaf[i] as usize] += ws.counts[i] as u64;
-            }
-        }
-        let mut sorted: Vec<u64> = size[1..].iter().copied().filter(|&c| c > 0).collect();
-        sorted.sort_unstable();
-        let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0) as f64;
-        // Target label per crumb: u32::MAX = stem.
-        let mut target: HashMap<u32, u32> = HashMap::new();
-        for id in 1..=n_leaves as u32 {
-            let c = size[id as usize];
-            if c == 0 || c as f64 >= opts.min_leaf_fraction * median {
-                continue;
-            }
-            let mut votes: HashMap<u32, u32> = HashMap::new();
-            for i in 0..m {
-                if w_leaf[i] != id {
-                    continue;
-                }
-                for (j, _) in g_graph.neighbors(i) {
-                    let key = match (w_organ[j], w_leaf[j]) {
-                        (ORGAN_LEAF, l) if l != id && l > 0 => l,
-                        (ORGAN_STEM, _) => u32::MAX,
-                        _ => continue,
-                    };
-                    *votes.entry(key).or_insert(0) += 1;
-                }
-            }
-            if let Some((&t, _)) = votes
-                .iter()
-                .max_by_key(|(&k, &v)| (v, std::cmp::Reverse(k)))
-            {
-                target.insert(id, t);
-            }
-        }
-        // Follow chains (a crumb voting for another crumb).
-        let resolve = |mut id: u32| -> u32 {
-            for _ in 0..64 {
-                match target.get(&id) {
-                    Some(&t) if t != u32::MAX => id = t,
-                    Some(_) => return u32::MAX,
-                    None => return id,
-                }
-            }
-            id
-        };
-        let mut new_id = vec![0u32; n_leaves + 1];
-        let mut next = 0u32;
-        for id in 1..=n_leaves as u32 {
-            if size[id as usize] > 0 && !target.contains_key(&id) {
-                next += 1;
-                new_id[id as usize] = next;
-            }
-        }
-        for i in 0..m {
-            let l = w_leaf[i];
-            if l == 0 {
-                continue;
-            }
-            let r = resolve(l);
-            if r == u32::MAX || new_id[r as usize] == 0 {
-                w_organ[i] = ORGAN_STEM;
-                w_leaf[i] = 0;
-            } else {
-                w_leaf[i] = new_id[r as usize];
-            }
-        }
-        if !target.is_empty() {
-            notes.push(format!(
-                "{} leaf fragments below {:.0} % of the median leaf merged",
-                target.len(),
-                100.0 * opts.min_leaf_fraction
-            ));
-        }
-        next as usize
-    };
+    let (n_leaves, crumbs) = merge_crumbs(
+        &g_graph,
+        &ws.counts,
+        &mut w_organ,
+        &mut w_leaf,
+        n_leaves,
+        opts.min_leaf_fraction,
+        opts.min_loose_leaf_fraction,
+    );
+    if crumbs > 0 {
+        notes.push(format!(
+            "{crumbs} leaf fragments below {:.0} % of the median leaf ({:.0} % if \
+             clear of the stem) merged",
+            100.0 * opts.min_leaf_fraction,
+            100.0 * opts.min_leaf_fraction.max(opts.min_loose_leaf_fraction)
+        ));
+    }
     // Apex leaves: mostly made of the leaf subtrees leaving the chain's last
     // branch, or of the top leaf past the stem's end.
     let apex_root: std::collections::HashSet<u32> = leaf_roots
@@ -1638,12 +1686,67 @@ pub fn segment_points(points: &[Point3<f64>], opts: &AutoOptions) -> Result<Segm
 #[cfg(test)]
 mod tests {
     use super::{
-        merge_detached_fragments, petiole_end_at, segment, whorl_entry_width, AutoOptions, Slice,
+        merge_crumbs, merge_detached_fragments, petiole_end_at, segment, whorl_entry_width,
+        AutoOptions, Slice,
     };
     use crate::cloud::PointCloud;
     use crate::segment::{ORGAN_LEAF, ORGAN_STEM};
     use nalgebra::{Matrix3, Point3, Vector3};
     use std::f64::consts::TAU;
+
+    #[test]
+    fn a_small_leaf_on_the_stem_stays_a_slivers_joins_its_neighbour() {
+        // Stem 0..=3 (chain); leaves 1, 2, 3 of 100 points each (chains
+        // off stem points 1, 2, 3); leaf 4, 8 points (8 % of the median)
+        // off stem point 0: a young leaf, kept by default; leaf 5, 8
+        // points beside leaf 1's tip and clear of the stem: a sliver,
+        // joins leaf 1; leaf 6, 3 points off the stem (3 %): a crumb,
+        // becomes stem.
+        let mut leaf = vec![0u32; 4];
+        let mut edges: Vec<(u32, u32, f32)> = vec![(0, 1, 1.0), (1, 2, 1.0), (2, 3, 1.0)];
+        let mut add = |id: u32, n: usize, from: usize| {
+            let first = leaf.len();
+            for k in 0..n {
+                leaf.push(id);
+                let a = if k == 0 { from } else { first + k - 1 };
+                edges.push((a as u32, (first + k) as u32, 1.0));
+            }
+            first
+        };
+        let l1 = add(1, 100, 1);
+        add(2, 100, 2);
+        add(3, 100, 3);
+        let l4 = add(4, 8, 0);
+        let l5 = add(5, 8, l1 + 99);
+        let l6 = add(6, 3, 0);
+        let graph = super::graph::Graph::from_edges(leaf.len(), edges);
+        let organ0: Vec<u8> = leaf
+            .iter()
+            .map(|&l| if l == 0 { ORGAN_STEM } else { ORGAN_LEAF })
+            .collect();
+        let counts = vec![1u32; leaf.len()];
+        let o = AutoOptions::default();
+        let (mut organ, mut w) = (organ0.clone(), leaf.clone());
+        let (n, merged) = merge_crumbs(
+            &graph,
+            &counts,
+            &mut organ,
+            &mut w,
+            6,
+            o.min_leaf_fraction,
+            o.min_loose_leaf_fraction,
+        );
+        assert_eq!((n, merged), (4, 2));
+        assert!((l4..l4 + 8).all(|i| w[i] == 4 && organ[i] == ORGAN_LEAF));
+        assert!((l5..l5 + 8).all(|i| w[i] == w[l1]));
+        assert!((l6..l6 + 3).all(|i| w[i] == 0 && organ[i] == ORGAN_STEM));
+        // At 10 % for every leaf (the former default) the young leaf is
+        // merged too: into the stem it hangs from.
+        let (mut organ, mut w) = (organ0, leaf);
+        let (n, merged) = merge_crumbs(&graph, &counts, &mut organ, &mut w, 6, 0.1, 0.1);
+        assert_eq!((n, merged), (3, 3));
+        assert!((l4..l4 + 8).all(|i| w[i] == 0 && organ[i] == ORGAN_STEM));
+    }
 
     #[test]
     fn a_detached_fragment_past_a_leafs_middle_joins_it() {
