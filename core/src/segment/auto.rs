@@ -84,13 +84,13 @@ pub struct AutoOptions {
     /// Leaves with fewer points than this fraction of the median leaf are
     /// fragments and join their best-connected neighbour. Default 0.06:
     /// the smallest true leaf of the synthetic set is 17 % of the median,
-    /// but young leaves of the real TrackPlant3D scans are 6–10 % of it
+    /// but true leaves of the real TrackPlant3D scans can be 6–10 % of it
     /// (0.1 merged them; docs/segmentation.md).
     pub min_leaf_fraction: f64,
     /// The same for a leaf with no graph edge to a stem point (petioles
-    /// included): a young leaf grows from the stem, a sliver of another
-    /// leaf need not touch it. Default 0.1; never below
-    /// `min_leaf_fraction`.
+    /// included): a small leaf grows from the stem, a sliver of another
+    /// leaf need not touch it. Default 0.1; a value below
+    /// `min_leaf_fraction` acts as `min_leaf_fraction`.
     pub min_loose_leaf_fraction: f64,
     /// Weight λ of the normal-angle edge cost (`length + λ·s·angle`, per
     /// radian) used to re-split fused leaf clusters; 0 disables the
@@ -651,8 +651,8 @@ fn petiole_end_at(bins: &[u32], widths: &[f64], thr: f64, delta: f64) -> Option<
 /// the input points they stand for, `counts`) than `fraction` of the median
 /// leaf, or than `loose_fraction` of it when no graph edge joins it to a
 /// stem point — to the label it shares the most graph edges with: another
-/// leaf, or the stem (its points become stem). A crumb voting for a crumb follows
-/// the chain. Leaf ids are renumbered `1..=n` in order; returns
+/// leaf, or the stem (its points become stem). A crumb voting for a crumb
+/// follows the chain. Leaf ids are renumbered `1..=n` in order; returns
 /// `(n, crumbs merged)`.
 fn merge_crumbs(
     graph: &graph::Graph,
@@ -1698,7 +1698,7 @@ mod tests {
     fn a_small_leaf_on_the_stem_stays_a_slivers_joins_its_neighbour() {
         // Stem 0..=3 (chain); leaves 1, 2, 3 of 100 points each (chains
         // off stem points 1, 2, 3); leaf 4, 8 points (8 % of the median)
-        // off stem point 0: a young leaf, kept by default; leaf 5, 8
+        // off stem point 0: a small leaf, kept by default; leaf 5, 8
         // points beside leaf 1's tip and clear of the stem: a sliver,
         // joins leaf 1; leaf 6, 3 points off the stem (3 %): a crumb,
         // becomes stem.
@@ -1740,7 +1740,7 @@ mod tests {
         assert!((l4..l4 + 8).all(|i| w[i] == 4 && organ[i] == ORGAN_LEAF));
         assert!((l5..l5 + 8).all(|i| w[i] == w[l1]));
         assert!((l6..l6 + 3).all(|i| w[i] == 0 && organ[i] == ORGAN_STEM));
-        // At 10 % for every leaf (the former default) the young leaf is
+        // At 10 % for every leaf (the former default) the small leaf is
         // merged too: into the stem it hangs from.
         let (mut organ, mut w) = (organ0, leaf);
         let (n, merged) = merge_crumbs(&graph, &counts, &mut organ, &mut w, 6, 0.1, 0.1);
